@@ -24,15 +24,8 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from ballbeam_env.params import bench_params
 from ballbeam_env.physics import BallBeamPhysics, asset_path
 from ballbeam_env.references import REFERENCE_NAMES, Reference, make_reference
-from ballbeam_env.sensors import (
-    SensorPair,
-    SensorParams,
-    fuse_position,
-    mode_filter_windows,
-    range_from_code,
-    reading_status,
-    readings_valid,
-)
+from ballbeam_env.sensor_kernel import STATUS_NAMES, read_windows
+from ballbeam_env.sensors import SensorPair, SensorParams
 from ballbeam_env.servo import ServoModel, ServoParams
 from ballbeam_env.srv02 import SRV02Model, SRV02Params
 from ballbeam_env.track_sensor import TrackSensor, TrackSensorParams
@@ -130,6 +123,15 @@ class Randomization:
     sensors: bool = True
     """Draw the sensors' gains, offsets and periods within the datasheet's spread (the BB01's
     track: gain and offset within ``TrackSensorParams``' spreads)."""
+    recalibrate_sensors: bool = True
+    """Seed 1's bench: True, a randomised bench is *recalibrated*: its firmware's ``voltLevel``
+    table is the drawn units' own codes at the ``rangeLevel`` distances (seed 1's procedure,
+    :func:`~ballbeam_env.sensors.calibrated_range_lut`), so only the table's own error
+    (piecewise-linear zones, code steps) remains, as on the nominal bench. False: the firmware
+    keeps seed 1's table for any units (a *miscalibrated* bench: with noise-free codes the
+    fused position errs by up to ~50 mm within ±225 mm, against ≤ 5 mm recalibrated and
+    2.5 mm on the nominal bench). Reported as ``info["randomization"]["recalibrate_sensors"]``.
+    """
     srv02_efficiency_fraction: float = 0.10
     """BB01: ± fraction of the SRV02 motor's efficiency η_m, i.e. of its torque per volt (the
     unit-to-unit spread of a DC motor; Quanser's 0.69 is a nominal value)."""
@@ -387,6 +389,8 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
             raise ValueError(f"sensing_delay_frames={bench.sensing_delay_frames}: allowed 0, 1")
         self._sense_first = bench.sensing_delay_frames == 1
         self._track = bench.sensor_model == "track"
+        if not self._track:  # the Sharp pair's ADC windows, rewritten every step (see _sample)
+            self._windows = np.empty((2, self.sensors.params.samples_per_window), np.uint8)
         self.sensor_obs_fields = TRACK_OBS_FIELDS if self._track else SENSOR_OBS_FIELDS
         # MujocoEnv checks render_fps against 1/dt: the BB01 steps at 500 Hz.
         fps = round(1.0 / (bench.frame_skip * bench.timestep))
@@ -545,7 +549,10 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
             if self.obs_mode == "adc":
                 return self.sensors.ideal_windows(x)
             return x
-        return self.sensors.adc_windows(physics.time, x)
+        # The windows are read within this step (mode filter): one buffer serves every step,
+        # except where they are the observation itself, which must be a fresh array.
+        out = None if self.obs_mode == "adc" else self._windows
+        return self.sensors.adc_windows(physics.time, x, out=out)
 
     def _observe(
         self, raw: np.ndarray | float | tuple[float, float], last_action: float = 0.0
@@ -571,19 +578,17 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
                 "reading_valid": 1.0,
             }
         else:
-            codes = mode_filter_windows(raw)
-            # Scalar look-ups: for two codes they cost 1 µs against 19 µs for the array path.
-            left_mm = range_from_code(int(codes[0]), 0)
-            right_mm = range_from_code(int(codes[1]), 1)
-            valid = readings_valid(left_mm, right_mm)
+            # The firmware's mode filter, calibration, validity and fusion in one compiled call
+            # (sensor_kernel; the same as the sensors module's functions, tested).
+            left_mm, right_mm, status, x_fused = read_windows(raw, self.sensors.range_lut)
             readings = {
                 "range_left": left_mm * 1e-3,
                 "range_right": right_mm * 1e-3,
-                "x_fused": fuse_position(left_mm, right_mm) if valid else 0.0,
-                "reading_valid": float(valid),
+                "x_fused": x_fused,
+                "reading_valid": 1.0 if status == 0 else 0.0,
             }
-            if not valid:  # say why, as the firmware's validity logic sees it
-                readings["reading_status"] = reading_status(left_mm, right_mm)
+            if status:  # say why, as the firmware's validity logic sees it
+                readings["reading_status"] = STATUS_NAMES[status]
         if self.obs_mode == "adc":
             obs = np.asarray(raw, dtype=self.observation_space.dtype)
         elif self.obs_mode == "state":
@@ -652,6 +657,8 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
     # --- domain randomisation ------------------------------------------------------------------
     def _randomize(self, rng: np.random.Generator) -> dict[str, float]:
         r = self.randomization
+        if not self._track:  # the table the sensors' reset (after this) gives the firmware
+            self.sensors.recalibrate = bool(r.recalibrate_sensors)
         m = self.model
         mass_factor = 1.0 + rng.uniform(-r.ball_mass_fraction, r.ball_mass_fraction)
         m.body_mass[self._ball_body] = self.nominal_ball_mass * mass_factor
@@ -705,6 +712,7 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
             "sensor_offset_right_v": unit.offset_right_v,
             "sensor_period_left_s": unit.period_left_s,
             "sensor_period_right_s": unit.period_right_s,
+            "recalibrate_sensors": self.sensors.recalibrate,
         }
 
     # --- faults -------------------------------------------------------------------------------

@@ -23,6 +23,7 @@ import argparse
 import math
 import os
 import time
+from collections.abc import Callable
 
 # Being a submodule, this runs after ballbeam_env/__init__.py: MUJOCO_GL is already chosen.
 import mujoco
@@ -31,7 +32,7 @@ import numpy as np
 from ballbeam_env.callbacks import callbacks_suspended
 from ballbeam_env.env import BallBeamEnv
 
-__all__ = ["main", "measure_env", "measure_raw"]
+__all__ = ["main", "measure_step_times", "measure_parts"]
 
 REAL_TIME_TARGET = 165.0
 """× real time on one core: Open Ball & Beam's two-state ODE simulator's speed here."""
@@ -45,33 +46,35 @@ def _commands(n: int) -> np.ndarray:
     )
 
 
-def measure_env(obs_mode: str, frames: int, repeats: int = 3) -> float:
-    """Best µs per environment step, full bench, one process."""
+def _env_runner(obs_mode: str, frames: int) -> tuple[Callable[[], float], Callable[[], None]]:
+    """(time one block of ``frames`` env steps, close): full bench, one process."""
     env = BallBeamEnv(obs_mode=obs_mode, reference="sine")
-    actions = _commands(frames)
-    best = math.inf
-    for _ in range(repeats):
+    actions = [a[None] for a in _commands(frames)]
+
+    def run() -> float:
         env.reset(seed=0)
         start = time.perf_counter()
         for a in actions:
-            _, _, terminated, truncated, _ = env.step(a[None])
+            _, _, terminated, truncated, _ = env.step(a)
             if terminated or truncated:
                 env.reset()
-        best = min(best, (time.perf_counter() - start) / frames)
-    env.close()
-    return best * 1e6
+        return time.perf_counter() - start
+
+    return run, env.close
 
 
-def measure_raw(frames: int, repeats: int = 3) -> float:
-    """Best µs per 20 ms frame of raw ``mj_step``: the same model, substeps and commands."""
+def _raw_runner(frames: int) -> tuple[Callable[[], float], Callable[[], None]]:
+    """(time one block of ``frames`` raw 20 ms frames, close): the same model, substeps and
+    commands, callbacks suspended, the servo's gains in the model and ``ctrl`` written once per
+    frame."""
     env = BallBeamEnv(reference="sine")
     model, data = env.model, env.data
     actuator = model.actuator("servo").id
-    angles = _commands(frames) * env.command_limit
+    angles = [float(a) for a in _commands(frames) * env.command_limit]
     skip = env.frame_skip
-    best = math.inf
-    with callbacks_suspended():
-        for _ in range(repeats):
+
+    def run() -> float:
+        with callbacks_suspended():
             env.physics.reset()
             env.servo.reset(ball_x=0.0)
             env.physics.place_ball(0.0)
@@ -81,9 +84,30 @@ def measure_raw(frames: int, repeats: int = 3) -> float:
                 mujoco.mj_step(model, data, nstep=skip)
                 if abs(env.physics.ball_position()) > 0.2:
                     env.physics.place_ball(0.0)
-            best = min(best, (time.perf_counter() - start) / frames)
-    env.close()
-    return best * 1e6
+            return time.perf_counter() - start
+
+    return run, env.close
+
+
+def measure_step_times(frames: int, rounds: int = 9) -> dict[str, float]:
+    """Best µs per step of the raw physics and of the env in each observation mode.
+
+    The cases run in interleaved rounds (raw, sensor, adc, state, raw, ...) and each keeps its
+    fastest round: a slow spell of a shared machine then hits every case alike instead of
+    deciding one ratio.
+    """
+    runners = {"raw": _raw_runner(frames)}
+    for mode in ("sensor", "adc", "state"):
+        runners[mode] = _env_runner(mode, frames)
+    best = dict.fromkeys(runners, math.inf)
+    for run, _ in runners.values():  # warm-up: compiled kernels, first allocations
+        run()
+    for _ in range(rounds):
+        for name, (run, _) in runners.items():
+            best[name] = min(best[name], run())
+    for _, close in runners.values():
+        close()
+    return {name: seconds / frames * 1e6 for name, seconds in best.items()}
 
 
 def measure_parts(frames: int) -> dict[str, float]:
@@ -223,25 +247,32 @@ def measure_ppo(total_steps: int) -> tuple[float, float] | None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ballbeam perf", description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=20.0, help="simulated s per case")
+    parser.add_argument("--seconds", type=float, default=20.0, help="simulated s per round")
+    parser.add_argument(
+        "--rounds", type=int, default=9, help="interleaved rounds; each case keeps its best"
+    )
     parser.add_argument("--skip-render", action="store_true")
     parser.add_argument("--skip-ppo", action="store_true")
     parser.add_argument("--ppo-steps", type=int, default=16384)
     args = parser.parse_args(argv)
     if not args.seconds > 0:
         parser.error("--seconds must be > 0")
+    if args.rounds < 1:
+        parser.error("--rounds must be an integer ≥ 1")
     frames = max(int(args.seconds / 0.02), 10)
 
     print(
-        f"ballbeam perf: {frames} frames of 20 ms per case, best of 3; "
+        f"ballbeam perf: {frames} frames of 20 ms per case and round, best of {args.rounds} "
+        "interleaved rounds; "
         f"{os.cpu_count()} cores; MUJOCO_GL={os.environ.get('MUJOCO_GL')}; "
         f"load average {os.getloadavg()[0]:.2f} (figures hold for an idle machine only)"
     )
-    raw_us = measure_raw(frames)
+    times = measure_step_times(frames, args.rounds)
+    raw_us = times["raw"]
     rows: list[tuple[str, float, str]] = []
     rows.append(("raw mj_step, 10 substeps", raw_us, "the floor"))
     for mode in ("sensor", "adc", "state"):
-        us = measure_env(mode, frames)
+        us = times[mode]
         rt = 20e3 / us
         rows.append(
             (

@@ -26,13 +26,13 @@ from __future__ import annotations
 
 import math
 import operator
-from bisect import bisect_right
 from dataclasses import dataclass, fields, replace
 from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ballbeam_env import sensor_kernel as _kernel
 from ballbeam_env.params import BenchParams, bench_params
 
 __all__ = [
@@ -47,6 +47,8 @@ __all__ = [
     "SensorPair",
     "SensorParams",
     "build_range_lut",
+    "calibrated_range_lut",
+    "calibration_codes",
     "fuse_position",
     "fuse_positions",
     "mode_filter",
@@ -763,8 +765,6 @@ class _TransferCurve:
         "pivot_code",
         "code_knots",
         "u_knots",
-        "_u_list",
-        "_code_list",
     )
 
     def __init__(self, params: SensorParams, sensor: int) -> None:
@@ -787,8 +787,6 @@ class _TransferCurve:
         # The datasheet defines the spread by the 80 cm output and the 80 → 10 cm change, so
         # the gain scales the swing about the unit's nominal 80 cm output.
         self.pivot_code = float(np.interp(1.0 / 800.0, self.u_knots, self.code_knots))
-        self._u_list = self.u_knots.tolist()  # for the scalar hot path (bisect, no arrays)
-        self._code_list = self.code_knots.tolist()
 
     # The two formulas below are written once and evaluated on floats (one update at a time,
     # the simulation's hot path) or on arrays (figures, tests) alike.
@@ -811,29 +809,6 @@ class _TransferCurve:
         if np.any(folded):
             code = np.where(folded, self._folded(distance), code)
         return self._unit(code)
-
-    def code_scalar(self, distance_mm: float) -> float:
-        """:meth:`code` for one distance, without array overhead."""
-        if distance_mm < self.peak_mm:
-            return float(self._unit(self._folded(distance_mm)))
-        return float(self._unit(_interp_scalar(1.0 / distance_mm, self._u_list, self._code_list)))
-
-
-def _first_pulse_at_or_after(t: float, first_s: float, interval_s: float, count: int) -> int:
-    """Index (0 … count) of the first of ``count`` pulses ``first_s + m × interval_s`` at or
-    after time t."""
-    return min(max(math.ceil((t - first_s) / interval_s), 0), count)
-
-
-def _interp_scalar(x: float, xs: list[float], ys: list[float]) -> float:
-    """``np.interp(x, xs, ys)`` for one float and increasing knots, without array overhead
-    (the same clamping at both ends and the same formula, so the same result)."""
-    if x <= xs[0]:
-        return ys[0]
-    if x >= xs[-1]:
-        return ys[-1]
-    j = bisect_right(xs, x) - 1
-    return (ys[j + 1] - ys[j]) / (xs[j + 1] - xs[j]) * (x - xs[j]) + ys[j]
 
 
 @lru_cache(maxsize=32)
@@ -873,6 +848,56 @@ def transfer_code(
     return _curve(params if params is not None else SensorParams(), sensor).code(distance)
 
 
+def calibration_codes(params: SensorParams | None = None) -> tuple[tuple[int, ...], ...]:
+    """The ``voltLevel`` table a bench's builder would record for a pair of units.
+
+    Seed 1's calibration: a still ball at each ``RANGE_LEVEL_MM`` distance, the code the
+    firmware reads there. Without noise that is the unit's transfer curve at the distance on
+    the output's 19.5 mV steps (round half up, as the model's output and
+    :meth:`SensorPair.ideal_codes` have it); the mode filter removes the LED spikes and the
+    cross-talk averages out. For the bench's own units this gives back ``VOLT_LEVEL_CODE``.
+
+    Parameters
+    ----------
+    params : SensorParams, optional
+        The units (their gains and offsets); default the bench's.
+
+    Returns
+    -------
+    tuple of 2 tuples of int
+        One row per sensor (left, right), one ADCH code 0–255 per ``RANGE_LEVEL_MM`` entry.
+    """
+    unit = params if params is not None else SensorParams()
+    levels = np.asarray(RANGE_LEVEL_MM, dtype=float)
+    return tuple(
+        tuple(int(c) for c in np.clip(np.floor(_curve(unit, s).code(levels) + 0.5), 0, 255))
+        for s in (LEFT, RIGHT)
+    )
+
+
+@lru_cache(maxsize=32)
+def calibrated_range_lut(params: SensorParams | None = None) -> NDArray[np.float32]:
+    """The firmware's ``range[i]`` lookup table with a unit pair's own calibration.
+
+    :func:`build_range_lut` on ``RANGE_LEVEL_MM`` and :func:`calibration_codes` ``(params)``:
+    the firmware of a bench recalibrated for these units. For the bench's own units it is
+    bit-for-bit the table of :func:`range_from_code`.
+
+    Parameters
+    ----------
+    params : SensorParams, optional
+        The units; default the bench's.
+
+    Returns
+    -------
+    numpy.ndarray of float32, shape (2, 256), read-only
+        ``lut[i, code]`` = distance, mm, as :func:`build_range_lut`.
+    """
+    lut = build_range_lut(RANGE_LEVEL_MM, calibration_codes(params))
+    lut.setflags(write=False)
+    return lut
+
+
 _DRAW_BLOCK = 128
 """Updates per block of random draws (≈ 5 s of one sensor)."""
 
@@ -889,9 +914,6 @@ class SensorFault:
     """mm: the obstacle's distance ("obstructed")."""
     frozen_update: int
     """Index of the last update before the fault (what a "stuck" sensor holds)."""
-
-
-_NO_SPIKES: list[int] = [0] * 256
 
 
 class SensorPair:
@@ -919,6 +941,12 @@ class SensorPair:
         construction and at every :meth:`reset` (unless ``reset`` says otherwise).
     bench : BenchParams, optional
         Geometry (sensor faces, ball radius); default ``bench_params("ufpa")``.
+    recalibrate : bool
+        The firmware's calibration table (:attr:`range_lut`) at each :meth:`reset`: True, the
+        table recorded for the units in use (:func:`calibrated_range_lut`: a bench calibrated
+        for its own sensors, seed 1's procedure); False, seed 1's table whatever the units (a
+        randomised unit is then a *miscalibrated* sensor). Identical for the bench's units.
+        Read at every :meth:`reset`, so it may be changed between episodes.
     """
 
     def __init__(
@@ -928,11 +956,15 @@ class SensorPair:
         *,
         randomize: bool = False,
         bench: BenchParams | None = None,
+        recalibrate: bool = True,
     ) -> None:
         if params is None:
             params = SensorParams()
         if not isinstance(params, SensorParams):
             raise ValueError(f"params={params!r} must be a SensorParams")
+        if not isinstance(recalibrate, (bool, np.bool_)):
+            raise ValueError(f"recalibrate={recalibrate!r} is invalid; allowed: True or False")
+        self.recalibrate: bool = bool(recalibrate)
         self.params: SensorParams = params
         self.bench: BenchParams = bench if bench is not None else bench_params("ufpa")
         # Face to the ball's near surface with the ball centred: 305 − 15 = 290 mm.
@@ -942,7 +974,7 @@ class SensorPair:
         self._rng = np.random.default_rng(seed)
         self._spacing_s = params.sample_spacing_s
         self._window = params.samples_per_window
-        self._runs = self._sample_runs(params)
+        self._runs = np.array(self._sample_runs(params), dtype=np.float64)
         self.reset(randomize=self._randomize)
 
     # --- set-up -------------------------------------------------------------------------------
@@ -973,7 +1005,8 @@ class SensorPair:
             Re-seed the generator; None continues its stream.
         randomize : bool or None
             Draw new units (:meth:`SensorParams.randomized`); None keeps the constructor's
-            choice. Without it the units are ``params`` itself.
+            choice. Without it the units are ``params`` itself. The calibration table
+            (:attr:`range_lut`) follows the units as ``recalibrate`` says.
         """
         if seed is not None:
             self._rng = np.random.default_rng(seed)
@@ -984,6 +1017,7 @@ class SensorPair:
         self._periods = (unit.period_left_s, unit.period_right_s)
         self._phases = tuple(float(p) for p in self._rng.uniform(0.0, 1.0, 2) * self._periods)
         self._curves = (_curve(unit, LEFT), _curve(unit, RIGHT))
+        self._range_lut = calibrated_range_lut(unit) if self.recalibrate else _RANGE_LUT_MM
         # Burst timing scales with each sensor's own clock (see spike_timing_period_s).
         scales = [period / unit.spike_timing_period_s for period in self._periods]
         self._spike_delay_s = tuple(unit.spike_first_delay_s * s for s in scales)
@@ -994,24 +1028,59 @@ class SensorPair:
         self._hist_x = np.empty(64)
         self._n_hist = 0
         self._last_t = -math.inf
-        # Two held updates per sensor: (index k, level code, spike heights). A window needs at
-        # most the one held at its start and the next.
-        self._held: list[list[tuple[int, int, list[int]] | None]] = [
-            [None, None],
-            [None, None],
-        ]
-        # Per-sensor random streams, consumed by update index (see _draws).
+        # Two held updates per sensor: held[s, slot] = (index k, level code, spike heights),
+        # slot 1 the newest (sensor_kernel's layout). A window needs at most the one held at
+        # its start and the next.
+        self._held = np.zeros((2, 2, _kernel.HELD_HEIGHTS + unit.spike_count), dtype=np.int64)
+        self._held[:, :, _kernel.HELD_K] = _kernel.NO_UPDATE
+        # Per-sensor random streams, consumed by update index (see _draws): the current block
+        # of each sensor's draws, from update index draw_base[s] on.
         self._streams = self._rng.spawn(2)
-        self._draw_base: list[int | None] = [None, None]
-        self._draw_normals: list[NDArray[np.float64]] = [np.empty(0), np.empty(0)]
-        self._draw_heights: list[NDArray[np.int64]] = [np.empty((0, 0), np.int64)] * 2
+        self._draw_base = np.full(2, _kernel.NO_UPDATE, dtype=np.int64)
+        self._draw_normals = np.zeros((2, _DRAW_BLOCK))
+        self._draw_heights = np.zeros((2, _DRAW_BLOCK, unit.spike_count), dtype=np.int64)
         self._faults: list[SensorFault | None] = [None, None]
+        self._kernel_params = self._pack_kernel_params()
+        self._knots = np.array([[c.u_knots, c.code_knots] for c in self._curves])
+
+    def _pack_kernel_params(self) -> NDArray[np.float64]:
+        """This episode's scalars in sensor_kernel's layout (faults: none)."""
+        unit, k = self._unit, _kernel
+        p = np.zeros(k.N_PARAMS)
+        p[k.SPACING_S] = self._spacing_s
+        p[k.CENTRE_RANGE_M] = self._centre_range_m
+        p[k.CROSSTALK] = float(unit.crosstalk)
+        p[k.CROSSTALK_NEAR] = unit.crosstalk_near_code
+        p[k.CROSSTALK_FAR] = unit.crosstalk_far_code
+        p[k.CROSSTALK_KNEE_MM] = unit.crosstalk_knee_mm
+        p[k.CROSSTALK_EXPONENT] = unit.crosstalk_exponent
+        p[k.SPIKE_COUNT] = unit.spike_count
+        for s in (LEFT, RIGHT):
+            q, curve = k.PER_SENSOR_START + s * k.PER_SENSOR, self._curves[s]
+            p[q + k.PERIOD_S] = self._periods[s]
+            p[q + k.PHASE_S] = self._phases[s]
+            p[q + k.SPIKE_DELAY_S] = self._spike_delay_s[s]
+            p[q + k.SPIKE_INTERVAL_S] = self._spike_interval_s[s]
+            p[q + k.PEAK_MM] = curve.peak_mm
+            p[q + k.CONTACT_FRACTION] = curve.contact_fraction
+            p[q + k.PEAK_CODE] = curve.peak_code
+            p[q + k.PIVOT_CODE] = curve.pivot_code
+            p[q + k.GAIN] = curve.gain
+            p[q + k.OFFSET_CODE] = curve.offset_code
+        return p
 
     # --- public views -------------------------------------------------------------------------
     @property
     def unit_params(self) -> SensorParams:
         """The units in use this episode (``params``, or the draw of a randomised reset)."""
         return self._unit
+
+    @property
+    def range_lut(self) -> NDArray[np.float32]:
+        """(2, 256) float32, read-only: the firmware's ``range[i]`` (mm) for each mode code,
+        with this episode's calibration (see ``recalibrate``); the layout of
+        :func:`build_range_lut`. ``range_lut[i, code]`` is the bench's reading."""
+        return self._range_lut
 
     @property
     def phases_s(self) -> tuple[float, float]:
@@ -1077,8 +1146,18 @@ class SensorPair:
             raise ValueError(
                 f"kind={kind!r} is not a sensor fault; allowed values: 'stuck', 'obstructed', None"
             )
+        fault, k = self._faults[sensor], _kernel
+        q = k.PER_SENSOR_START + sensor * k.PER_SENSOR
+        p = self._kernel_params
+        p[q + k.FAULT_KIND] = (
+            k.NO_FAULT if fault is None else k.STUCK if fault.kind == "stuck" else k.OBSTRUCTED
+        )
+        if fault is not None:
+            p[q + k.FAULT_SINCE_S] = fault.since_s
+            p[q + k.FAULT_DISTANCE_MM] = fault.distance_mm if fault.distance_mm else 0.0
+            p[q + k.FAULT_FROZEN_UPDATE] = fault.frozen_update
         # Updates already measured for the future would not carry the fault: forget them.
-        self._held[sensor] = [None, None]
+        self._held[sensor, :, k.HELD_K] = k.NO_UPDATE
 
     @property
     def faults(self) -> tuple[SensorFault | None, SensorFault | None]:
@@ -1133,7 +1212,9 @@ class SensorPair:
         return np.repeat(self.ideal_codes(x)[:, None], self._window, axis=1)
 
     # --- sampling -----------------------------------------------------------------------------
-    def adc_windows(self, t: float, x: float) -> NDArray[np.uint8]:
+    def adc_windows(
+        self, t: float, x: float, out: NDArray[np.uint8] | None = None
+    ) -> NDArray[np.uint8]:
         """The two raw ADC windows of the 20 ms cycle that starts at time t, ball at x then.
 
         Sample j of the cycle is taken at ``t + j × 104 µs`` (j = 0 … 71): the left window is
@@ -1150,22 +1231,37 @@ class SensorPair:
         x : float
             m, ball position at t, within the end stops; positions between calls are
             interpolated linearly.
+        out : numpy.ndarray of uint8, shape (2, 36), C-contiguous, optional
+            Write the windows here (no allocation; the environment's hot path) instead of a
+            fresh array.
 
         Returns
         -------
         numpy.ndarray of uint8, shape (2, 36)
-            ``[left window, right window]``, ADCH codes in sample order (a fresh array).
+            ``[left window, right window]``, ADCH codes in sample order (``out`` if given).
 
         Raises
         ------
         ValueError
-            If t goes backwards or is not finite, or x is beyond the end stops.
+            If t goes backwards or is not finite, x is beyond the end stops, or ``out`` is not
+            a C-contiguous uint8 array of shape (2, samples_per_window).
         """
+        shape = (2, self._window)
+        if out is None:
+            out = np.empty(shape, dtype=np.uint8)
+        elif not (
+            isinstance(out, np.ndarray)
+            and out.dtype == np.uint8
+            and out.shape == shape
+            and out.flags.c_contiguous
+            and out.flags.writeable
+        ):
+            raise ValueError(
+                f"out must be a writeable C-contiguous uint8 array of shape {shape}, got "
+                f"{type(out).__name__} {getattr(out, 'dtype', '')} {getattr(out, 'shape', '')}"
+            )
         self._record(t, x)
-        out = np.empty((2, self._window), dtype=np.uint8)
-        flat = out.reshape(-1)
-        for sensor, start, count, offset_s in self._runs:
-            self._fill_run(flat, start, count, t + offset_s, sensor)
+        self._fill(out.reshape(-1), float(t), self._runs)
         return out
 
     def raw_samples(self, t: float, x: float, sensor: int, n_samples: int) -> NDArray[np.uint8]:
@@ -1195,7 +1291,7 @@ class SensorPair:
         self._record(t, x)
         out = np.empty(int(n_samples), dtype=np.uint8)
         if n_samples:
-            self._fill_run(out, 0, int(n_samples), float(t), sensor)
+            self._fill(out, float(t), np.array([[sensor, 0, int(n_samples), 0.0]]))
         return out
 
     def _record(self, t: float, x: float) -> None:
@@ -1234,18 +1330,19 @@ class SensorPair:
         self._n_hist = n + 1
         self._last_t = t
 
-    def _draws(self, sensor: int, k: int) -> tuple[float, list[int]]:
-        """The randomness of update k of a sensor: a standard normal (cross-talk) and the
-        burst's spike heights, codes.
+    def _draws(self, sensor: int, k: int) -> None:
+        """Make update k's randomness current: a standard normal (cross-talk) and the burst's
+        spike heights, codes, in ``_draw_normals[sensor]`` / ``_draw_heights[sensor]`` from
+        update index ``_draw_base[sensor]`` on.
 
         Each sensor has its own stream (spawned from the pair's generator at reset), consumed in
         order of update index, in blocks of ``_DRAW_BLOCK`` updates, whether or not an update is
         ever observed. So an update's draws depend only on the seed, the update's index and the
         first update observed after the reset, not on how often the windows are sampled.
         """
-        base = self._draw_base[sensor]
-        if base is None or k < base:  # first update of the episode (k < base: cannot happen
-            base = k - _DRAW_BLOCK  # with t non-decreasing; a fresh block keeps it defined)
+        base = int(self._draw_base[sensor])
+        if base == _kernel.NO_UPDATE or k < base:  # first update of the episode (k < base:
+            base = k - _DRAW_BLOCK  # not with t non-decreasing; a fresh block keeps it defined)
         if k >= base + _DRAW_BLOCK:
             unit, stream = self._unit, self._streams[sensor]
             while k >= base + _DRAW_BLOCK:
@@ -1260,126 +1357,21 @@ class SensorPair:
             self._draw_base[sensor] = base
             self._draw_normals[sensor] = normals
             self._draw_heights[sensor] = heights
-        index = k - base
-        return float(self._draw_normals[sensor][index]), self._draw_heights[sensor][index].tolist()
 
-    def _measure(self, sensor: int, k: int) -> tuple[int, int, list[int]]:
-        """The output level of update k of a sensor: the mean distance over the LED pulses of
-        the burst after update k − 1, through the transfer curve, cross-talk and the steps."""
-        first_s = self._phases[sensor] + (k - 1) * self._periods[sensor]
-        first_s += self._spike_delay_s[sensor]  # the burst's first LED pulse
-        interval_s, count = self._spike_interval_s[sensor], self._unit.spike_count
-        x_mean = self._mean_position(first_s, interval_s, count)
-        if sensor == LEFT:
-            distance_mm = (self._centre_range_m + x_mean) * 1e3
-        else:
-            distance_mm = (self._centre_range_m - x_mean) * 1e3
-        fault = self._faults[sensor]
-        if fault is not None and fault.kind == "obstructed" and first_s >= fault.since_s:
-            distance_mm = min(distance_mm, fault.distance_mm)
-        code = self._curves[sensor].code_scalar(distance_mm)
-        normal, heights = self._draws(sensor, k)  # drawn even without cross-talk
-        unit = self._unit
-        if unit.crosstalk:
-            sigma_code = (
-                unit.crosstalk_near_code
-                + unit.crosstalk_far_code
-                * (distance_mm / unit.crosstalk_knee_mm) ** unit.crosstalk_exponent
-            )
-            code += sigma_code * normal
-        level = min(max(math.floor(code + 0.5), 0), 255)  # the output's 19.5 mV steps
-        return k, level, heights
-
-    def _mean_position(self, first_s: float, interval_s: float, count: int) -> float:
-        """The mean of the (linearly interpolated) position history at the ``count`` instants
-        ``first_s + m × interval_s``, m.
-
-        Between two recorded points the history is a straight line, so the pulses that fall in
-        one segment add up in closed form (their count and the sum of their times): this equals
-        ``np.interp(pulses, t, x).mean()`` to rounding, without an array per update. Outside the
-        history the first or last position holds, as ``np.interp`` clamps.
-        """
-        n = self._n_hist
-        hist_t, hist_x = self._hist_t, self._hist_x
-        # The burst lies within the lookback, at the end of the history: a few points suffice.
-        lo = max(n - 8, 0)
-        while lo > 0 and hist_t[lo] > first_s:
-            lo -= 8 if lo >= 8 else lo
-        ts = hist_t[lo:n].tolist()
-        xs = hist_x[lo:n].tolist()
-        # Pulses before the first point and from the last point on read those points.
-        before = _first_pulse_at_or_after(ts[0], first_s, interval_s, count)
-        after = _first_pulse_at_or_after(ts[-1], first_s, interval_s, count)
-        total = before * xs[0] + (count - after) * xs[-1]
-        m = before
-        j = max(bisect_right(ts, first_s) - 1, 0)
-        while m < after:
-            end = _first_pulse_at_or_after(ts[j + 1], first_s, interval_s, count)
-            if end > m:  # pulses m … end − 1 lie on the straight segment [ts[j], ts[j+1])
-                pulses = end - m
-                t_sum = pulses * first_s + interval_s * 0.5 * (m + end - 1) * pulses
-                slope = (xs[j + 1] - xs[j]) / (ts[j + 1] - ts[j])
-                total += pulses * xs[j] + slope * (t_sum - pulses * ts[j])
-                m = end
-            j += 1
-        return total / count
-
-    def _held_output(self, sensor: int, k: int) -> tuple[int, list[int]]:
-        """Level and spike heights of update k, measured once and then held (cached)."""
-        fault = self._faults[sensor]
-        if fault is not None and fault.kind == "stuck" and k > fault.frozen_update:
-            # No more updates: the output holds the last level, with no LED pulses.
-            level, _ = self._held_output_unfaulted(sensor, fault.frozen_update)
-            return level, _NO_SPIKES
-        return self._held_output_unfaulted(sensor, k)
-
-    def _held_output_unfaulted(self, sensor: int, k: int) -> tuple[int, list[int]]:
-        slots = self._held[sensor]
-        for slot in slots:
-            if slot is not None and slot[0] == k:
-                return slot[1], slot[2]
-        measured = self._measure(sensor, k)
-        newest = slots[1]
-        if newest is None or k > newest[0]:
-            slots[0], slots[1] = newest, measured
-        else:  # an older update than both held ones (only right after a reset)
-            slots[0] = measured
-        return measured[1], measured[2]
-
-    def _fill_run(
-        self, out: NDArray[np.uint8], start: int, count: int, first_s: float, sensor: int
-    ) -> None:
-        """Fill ``out[start:start+count]`` with one channel's conversions at
-        ``first_s + n × spacing``: the held level by slices, then the spikes one by one (a
-        36-sample window holds at most five)."""
-        spacing = self._spacing_s
-        period, phase = self._periods[sensor], self._phases[sensor]
-        delay, interval = self._spike_delay_s[sensor], self._spike_interval_s[sensor]
-        last_pulse = self._unit.spike_count - 1
-        k = math.floor((first_s - phase) / period)
-        k_last = math.floor((first_s + (count - 1) * spacing - phase) / period)
-        lo = 0
+    def _fill(self, out: NDArray[np.uint8], t: float, runs: NDArray[np.float64]) -> None:
+        """Fill ``out`` with the conversions of ``runs`` (sensor, first index, count, offset
+        after t) from cycle start t (:func:`ballbeam_env.sensor_kernel.fill_samples`), drawing
+        each sensor's next block of randomness when the kernel asks for it."""
         while True:
-            update_s = phase + k * period
-            if k < k_last:  # first sample at or after the next update
-                hi = min(max(math.ceil((update_s + period - first_s) / spacing), lo), count)
-            else:
-                hi = count
-            level, heights = self._held_output(sensor, k)
-            out[start + lo : start + hi] = level
-            # Pulse m at update_s + delay + m interval shows on the first sample at or after it
-            # (one sample wide), i.e. on samples lo..hi−1 for pulse times in
-            # (first_s + (lo − 1) spacing, first_s + (hi − 1) spacing].
-            burst_s = update_s + delay
-            m_first = max(math.floor((first_s + (lo - 1) * spacing - burst_s) / interval) + 1, 0)
-            m_end = min(math.floor((first_s + (hi - 1) * spacing - burst_s) / interval), last_pulse)
-            if m_first <= m_end:
-                first_pulse = (burst_s - first_s) / spacing - 1e-9  # in samples; 1e-9: a pulse
-                pulse_step = interval / spacing  # exactly on a sample instant is caught by it
-                for m in range(m_first, m_end + 1):
-                    n = min(max(math.ceil(first_pulse + m * pulse_step), lo), hi - 1)
-                    out[start + n] = min(level + heights[m], 255)
-            if k >= k_last:
+            sensor, k = _kernel.fill_samples(
+                out,
+                t,
+                runs,
+                self._kernel_params,
+                self._knots,
+                (self._hist_t, self._hist_x, self._n_hist),
+                (self._held, self._draw_base, self._draw_normals, self._draw_heights),
+            )
+            if sensor < 0:
                 return
-            k += 1
-            lo = hi
+            self._draws(sensor, k)

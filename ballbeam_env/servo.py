@@ -5,19 +5,22 @@ Command path, at physics rate::
     beam angle θ ─► pulse = 1860 µs + 10 µs/° · θ ─► Timer1 ticks of 0.5 µs ─► PWM frame hold
       (20 ms; the servo reads a pulse at its falling edge) ─► range 600–2400 µs (clipped,
       counted) ─► deadband (8 µs band, hysteresis) ─► position loop with finite stiffness
-      (droop 4 °/m) and stall torque 1.47 N·m ─► DC motor with back-EMF (0.28 s/60°) and the
-      rotor's reflected inertia ─► output gear ─► ±1.7° gear play ─► beam (±20° stop)
+      (droop 4 °/m) and stall torque 1.47 N·m ─► no-load speed 0.28 s/60° ─► the rotor's
+      reflected inertia ─► output gear ─► ±1.7° gear play ─► beam (±20° stop)
 
 Where each flaw lives:
 
-* frame hold, pulse resolution, range and deadband run in the MuJoCo control callback
-  (:mod:`ballbeam_env.callbacks` dispatches it to this ``MjData``); outside frame boundaries the
-  callback does one comparison and returns;
+* frame hold, pulse resolution, range, deadband and the set-point's slewing run in MuJoCo's
+  control callback: native code (:mod:`ballbeam_env.servo_kernel`, dispatched to this
+  ``MjData`` by :mod:`ballbeam_env.callbacks`) stepping this servo's state row at every physics
+  step; outside frame boundaries it does one comparison, plus the set-point's step while it
+  moves;
 * the position loop is the model's ``servo`` actuator (a PD on the output shaft's absolute
   angle, the tendon ``horn``, clipped at the stall torque), so its stiffness gives the droop;
-* the slew limit is the motor's back-EMF: a damping b = τ_stall / ω_no-load on the same tendon,
-  so at full drive the shaft cannot exceed 60°/0.28 s and it starts with the finite
-  acceleration that the stall torque gives the rotor's and beam's inertia (no rate clamp);
+* the slew limit: the set-point moves at most at the no-load speed (60°/0.28 s), speeding up
+  and braking at the acceleration the stall torque gives the rotor's and beam's inertia, with
+  a velocity feed-forward so that the shaft follows it (no instantaneous jump, no rate clamp
+  on the physics);
 * the backlash is physics: the ``gear_play`` joint is free within ±1.7°; the ball's weight holds
   the beam against one flank and it crosses over when the ball crosses the centre.
 
@@ -38,6 +41,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from ballbeam_env import servo_kernel
 from ballbeam_env.callbacks import register_control, unregister_control
 from ballbeam_env.physics import BallBeamPhysics
 
@@ -183,7 +187,7 @@ class ServoParams:
 
 @dataclass
 class ServoStats:
-    """What the servo saw, for diagnostics and ``info``."""
+    """What the servo saw, for diagnostics and ``info`` (a snapshot: :attr:`ServoModel.stats`)."""
 
     pulses: int = 0
     """Frames read."""
@@ -212,17 +216,18 @@ class ServoModel:
     def __init__(self, physics: BallBeamPhysics, params: ServoParams | None = None) -> None:
         self.physics = physics
         self.params = params if params is not None else ServoParams()
-        self.stats = ServoStats()
         m = physics.model
         self._actuator = m.actuator("servo").id
-        self._ctrl = physics.data.ctrl  # a view into MjData: cached, the property costs a call
         self._tendon = m.tendon("horn").id
         self._horn_body = m.body("horn").id
         self._play_joint = m.joint("gear_play").id
-        self._apply_params()
-        physics.servo = self  # the physics keeps its servo alive; the callback holds it weakly
-        register_control(physics.data, self._control)
+        # The servo's whole state is this row of the callback registry: the native control
+        # callback steps it at every mj_step (servo_kernel gives the layout).
+        self._row = register_control(physics.data, self._actuator)
+        physics.servo = self  # the physics keeps its servo alive
+        # Holds the MjData until the row is freed (see unregister_control).
         self._finalizer = weakref.finalize(self, unregister_control, physics.data)
+        self._apply_params()
         self.reset()
 
     # --- set-up --------------------------------------------------------------------------------
@@ -234,22 +239,20 @@ class ServoModel:
         inertia = p.rotor_inertia + float(m.body("beam").inertia.max())
         if p.slew:
             torque_limit = p.stall_torque
-            back_emf = 0.0
             loop_damping = p.loop_damping
         else:
             torque_limit = _UNLIMITED_TORQUE
-            back_emf = 0.0
             # Critical damping of the loop on the beam and rotor.
             loop_damping = 2.0 * math.sqrt(stiffness * inertia)
         if not p.droop and p.slew:
-            loop_damping = max(loop_damping, 2.0 * math.sqrt(stiffness * inertia) - back_emf)
+            loop_damping = max(loop_damping, 2.0 * math.sqrt(stiffness * inertia))
         a = self._actuator
         m.actuator_gainprm[a, 0] = stiffness
         m.actuator_biasprm[a, :3] = (0.0, -stiffness, -loop_damping)
         m.actuator_forcelimited[a] = 1
         m.actuator_forcerange[a] = (-torque_limit, torque_limit)
         m.actuator_ctrllimited[a] = 0  # out-of-range pulses are clipped (and counted) here
-        m.tendon_damping[self._tendon] = back_emf
+        m.tendon_damping[self._tendon] = 0.0  # the speed limit is the set-point's slew
         m.body_inertia[self._horn_body] = max(p.rotor_inertia, 1e-9)
         backlash = math.radians(p.backlash_deg) if p.backlash else 0.0
         m.jnt_range[self._play_joint] = (-backlash, backlash) if p.backlash else (-1e-6, 1e-6)
@@ -263,15 +266,24 @@ class ServoModel:
         mujoco.mj_setConst(m, d)
         mujoco.mj_setState(m, d, saved, spec)
         mujoco.mj_forward(m, d)
-        self._stiffness, self._back_emf, self._loop_damping = stiffness, back_emf, loop_damping
-        # Set-point slewing (see _slew_step): speed, acceleration the stall torque gives the
-        # loaded shaft (with a margin for the ball's torque), velocity feed-forward gain.
-        self._dt = float(m.opt.timestep)
-        self._speed = p.speed
-        self._accel = p.slew_accel_fraction * p.stall_torque / inertia
-        self._feedforward_gain = loop_damping / stiffness
-        self._bandwidth = p.response_bandwidth
-        self._slew_step = self._trapezoid_step if p.slew else self._linear_step
+        self._stiffness = stiffness
+        # The numbers the callback's set-point slewing uses (servo_kernel): speed, the
+        # acceleration the stall torque gives the loaded shaft (with a margin for the ball's
+        # torque), the velocity feed-forward gain, and the pulse path's.
+        row, k = self._row, servo_kernel
+        row[k.DT] = float(m.opt.timestep)
+        row[k.SPEED] = p.speed
+        row[k.ACCEL] = p.slew_accel_fraction * p.stall_torque / inertia
+        row[k.FEEDFORWARD] = loop_damping / stiffness
+        row[k.BANDWIDTH] = p.response_bandwidth
+        row[k.FRAME_S] = p.frame_s
+        row[k.SLEW] = float(p.slew)
+        row[k.DEADBAND] = float(p.deadband)
+        row[k.DEADBAND_US] = p.deadband_us
+        row[k.PULSE_MIN_US] = p.pulse_min_us
+        row[k.PULSE_MAX_US] = p.pulse_max_us
+        row[k.LEVEL_PULSE_US] = p.level_pulse_us
+        row[k.US_PER_DEG] = p.us_per_deg
 
     def set_params(self, params: ServoParams) -> None:
         """Swap in other servo numbers (domain randomisation); call :meth:`reset` after."""
@@ -292,7 +304,7 @@ class ServoModel:
             ``ball_x`` (droop m g x / k on the shaft, the gear play taken up on the ball's
             side), so that a ball placed there next does not start with a jolt.
         """
-        p, physics = self.params, self.physics
+        p, physics, row, k = self.params, self.physics, self._row, servo_kernel
         if ball_x is not None:
             bench = physics.params
             horn = bench.ball.mass * bench.gravity * ball_x / self._stiffness
@@ -303,24 +315,23 @@ class ServoModel:
         physics.release_beam()
         physics.set_play_locked(not p.backlash)
         level = self._quantise(p.level_pulse_us)
-        self._pending_us = level
-        self._setpoint_us = level
-        self.stats = ServoStats()
-        self._ramp = self._target = p.pulse_to_angle(level)
-        self._rate = 0.0
-        self._slewing = False
-        self.physics.data.ctrl[self._actuator] = self._ramp
+        row[k.PENDING_US] = row[k.LATCHED_US] = row[k.SETPOINT_US] = level
+        row[k.PULSES] = row[k.OUT_OF_RANGE] = row[k.IGNORED_BY_DEADBAND] = 0.0
+        row[k.LAST_OUT_OF_RANGE_US] = math.nan
+        row[k.RAMP] = row[k.TARGET] = row[k.CTRL] = p.pulse_to_angle(level)
+        row[k.RATE] = 0.0
+        row[k.SLEWING] = 0.0
+        self.physics.data.ctrl[self._actuator] = row[k.RAMP]
         # The next pulse is read at the first frame boundary at or after now, at its falling
         # edge (the servo decodes the width once the pulse has ended).
         frame = p.frame_s
-        self._latched_us = level
-        self._apply_at = math.inf
+        row[k.APPLY_AT] = math.inf
         if p.frame_hold:
-            self._next_boundary = math.ceil(physics.time / frame - 1e-9) * frame - 1e-9
+            row[k.NEXT_BOUNDARY] = math.ceil(physics.time / frame - 1e-9) * frame - 1e-9
         else:
-            self._next_boundary = math.inf
-        self._next_event = self._next_boundary
-        self._write_ctrl()
+            row[k.NEXT_BOUNDARY] = math.inf
+        row[k.NEXT_EVENT] = row[k.NEXT_BOUNDARY]
+        servo_kernel.write_target(row)
 
     def close(self) -> None:
         """Detach from the physics' callback dispatcher."""
@@ -368,93 +379,33 @@ class ServoModel:
 
     def _command(self, pulse_us: float) -> None:
         self.physics.release_beam()
-        self._pending_us = pulse_us
+        self._row[servo_kernel.PENDING_US] = pulse_us
         if not self.params.frame_hold:
-            self._read_pulse(pulse_us)
+            servo_kernel.read_pulse(self._row, pulse_us)
 
     @property
     def pending_pulse_us(self) -> float:
         """The pulse the servo will read at the next frame, µs."""
-        return self._pending_us
+        return float(self._row[servo_kernel.PENDING_US])
 
     @property
     def setpoint_us(self) -> float:
         """The pulse width the servo is holding (after the dead band), µs."""
-        return self._setpoint_us
+        return float(self._row[servo_kernel.SETPOINT_US])
 
     @property
     def setpoint_angle(self) -> float:
         """The output angle the servo is driving to, rad."""
-        return self.params.pulse_to_angle(self._setpoint_us)
+        return self.params.pulse_to_angle(self.setpoint_us)
 
-    # --- the callback --------------------------------------------------------------------------
-    def _control(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        # Called by mj_step before integration, at every physics step: this is the servo's hot
-        # path, so it does one comparison unless a frame event comes or the set-point slews.
-        if data.time >= self._next_event:
-            self._frame_event(data.time)
-        if self._slewing:
-            self._slew_step()
-
-    def _frame_event(self, now: float) -> None:
-        # PWM overflow: OCR1A is double-buffered, so the frame's pulse is the value pending at
-        # the boundary; the servo has read it at the pulse's falling edge, a width later.
-        if now >= self._next_boundary:
-            self._latched_us = self._pending_us
-            self._apply_at = self._next_boundary + self._latched_us * 1e-6 - 1e-9
-            self._next_boundary += self.params.frame_s
-        if now >= self._apply_at:
-            self._apply_at = math.inf
-            self._read_pulse(self._latched_us)
-        self._next_event = min(self._next_boundary, self._apply_at)
-
-    def _trapezoid_step(self) -> None:
-        # The set-point moves at most at the no-load speed, speeding up and braking at the
-        # acceleration the stall torque gives the shaft's load, so that it stops on the target
-        # (a reversal first brakes). ctrl = r + (kd/k) ṙ makes the PD act on (ṙ − q̇): the
-        # shaft follows the moving set-point instead of lagging it.
-        dt, accel = self._dt, self._accel
-        remaining = self._target - self._ramp
-        wanted = math.copysign(min(self._speed, math.sqrt(2.0 * accel * abs(remaining))), remaining)
-        change = wanted - self._rate
-        limit = accel * dt
-        rate = self._rate + (change if abs(change) <= limit else math.copysign(limit, change))
-        travel = rate * dt
-        if abs(remaining) <= abs(travel) and rate * remaining > 0.0:
-            self._ramp = self._target
-            self._rate = 0.0
-            self._slewing = False
-            self._ctrl[self._actuator] = self._target
-            return
-        self._ramp += travel
-        self._rate = rate
-        self._ctrl[self._actuator] = self._ramp + rate * self._feedforward_gain
-
-    def _linear_step(self) -> None:
-        # Without the slew flaw: a linear, critically damped response of the set-point at
-        # response_bandwidth (no rate or torque limit), so that a step command does not fling
-        # the beam (and the ball) with an unbounded acceleration.
-        w, dt = self._bandwidth, self._dt
-        accel = w * w * (self._target - self._ramp) - 2.0 * w * self._rate
-        self._rate += accel * dt
-        self._ramp += self._rate * dt
-        if abs(self._target - self._ramp) < 1e-9 and abs(self._rate) < 1e-7:
-            self._ramp, self._rate, self._slewing = self._target, 0.0, False
-        self._ctrl[self._actuator] = self._ramp + self._rate * self._feedforward_gain
-
-    def _read_pulse(self, pulse: float) -> None:
-        p, stats = self.params, self.stats
-        stats.pulses += 1
-        if pulse < p.pulse_min_us or pulse > p.pulse_max_us:
-            stats.out_of_range += 1
-            stats.last_out_of_range_us = pulse
-            pulse = min(max(pulse, p.pulse_min_us), p.pulse_max_us)
-        if p.deadband and abs(pulse - self._setpoint_us) <= 0.5 * p.deadband_us:
-            stats.ignored_by_deadband += int(pulse != self._setpoint_us)
-            return
-        self._setpoint_us = pulse
-        self._write_ctrl()
-
-    def _write_ctrl(self) -> None:
-        self._target = self.params.pulse_to_angle(self._setpoint_us)
-        self._slewing = self._target != self._ramp or self._rate != 0.0
+    @property
+    def stats(self) -> ServoStats:
+        """What the servo has seen since the last :meth:`reset` (a snapshot)."""
+        row, k = self._row, servo_kernel
+        last = float(row[k.LAST_OUT_OF_RANGE_US])
+        return ServoStats(
+            pulses=int(row[k.PULSES]),
+            out_of_range=int(row[k.OUT_OF_RANGE]),
+            ignored_by_deadband=int(row[k.IGNORED_BY_DEADBAND]),
+            last_out_of_range_us=None if math.isnan(last) else last,
+        )

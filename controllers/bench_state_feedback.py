@@ -164,7 +164,6 @@ from scipy.linalg import expm
 from ballbeam_env.sensors import (
     fuse_position,
     mode_filter_windows,
-    range_from_code,
     readings_valid,
 )
 from controllers.base import Controller, register_controller
@@ -766,6 +765,9 @@ class BenchStateFeedback(Controller):
         self.method, self.tuning, self.estimator = method, tuning, estimator
         self.model = bench_model(env)
         self._servo = env.unwrapped.servo.params  # the pulse path, for the dead-band inverse
+        # ADC windows are mapped with the bench's own calibration (the sensor pair's table of
+        # the episode: recalibrated on a randomised bench), as the environment's readings are.
+        self._sensors = env.unwrapped.sensors if self.model.obs_mode == "adc" else None
         m = self.model
         self.Phi, self.Gamma = design_model(m)
         self.Phi_a, self.Gamma_a, self.C_a = observer_model(m)
@@ -853,7 +855,8 @@ class BenchStateFeedback(Controller):
             return np.array([obs[0], xi, obs[2]], dtype=float), True
         if mode == "adc":
             codes = mode_filter_windows(np.asarray(obs))
-            left, right = range_from_code(int(codes[0]), 0), range_from_code(int(codes[1]), 1)
+            lut = self._sensors.range_lut
+            left, right = float(lut[0, codes[0]]), float(lut[1, codes[1]])
             if not readings_valid(left, right):
                 return None, False
             return np.array([fuse_position(left, right)]), True

@@ -130,7 +130,12 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ballbeam_env.params import bench_params
-from ballbeam_env.sensors import fuse_position, mode_filter, range_from_code, readings_valid
+from ballbeam_env.sensors import (
+    calibrated_range_lut,
+    fuse_position,
+    mode_filter,
+    readings_valid,
+)
 from controllers.base import Controller, register_controller
 
 __all__ = [
@@ -765,6 +770,13 @@ class FirmwareLoop:
     ----------
     params
         The compiled-in values; default :class:`FirmwareParams` (the listing's).
+    range_lut
+        The calibration compiled in (``voltLevel``, lines 39–41) as the mapping it gives:
+        ``range_lut[i, code]``, mm, shape (2, 256) (:func:`~ballbeam_env.sensors.build_range_lut`'s
+        layout). Default seed 1's table; a recalibrated bench's is
+        :func:`~ballbeam_env.sensors.calibrated_range_lut` of its units (the environment's
+        ``sensors.range_lut``). Kept by :meth:`reset` (it is the flashed firmware). The
+        attribute of the same name may be replaced between cycles.
     **tunables
         Interpreter tunables by command name, overriding ``params`` as compiled-in values
         (``kd`` follows ``Kd`` and ``fd``): ``offset`` µs, ``n``, ``d``, ``ke`` (fraction),
@@ -785,9 +797,23 @@ class FirmwareLoop:
     >>> loop.command("Kp 0.5")                       # doctest: +SKIP
     """
 
-    def __init__(self, params: FirmwareParams | None = None, **tunables: float) -> None:
+    def __init__(
+        self,
+        params: FirmwareParams | None = None,
+        *,
+        range_lut: np.ndarray | None = None,
+        **tunables: float,
+    ) -> None:
         base = FirmwareParams() if params is None else params
         self._compiled = base.with_tunables(**tunables)
+        if range_lut is None:
+            range_lut = calibrated_range_lut()  # seed 1's units: bit-for-bit its table
+        elif np.shape(range_lut) != (2, 256):
+            raise ValueError(
+                f"range_lut has shape {np.shape(range_lut)}; allowed: (2, 256), one row of "
+                "distances (mm) per sensor, one per ADCH code"
+            )
+        self.range_lut: np.ndarray = np.asarray(range_lut, dtype=np.float32)
         self.reset()
 
     def reset(self) -> None:
@@ -844,8 +870,9 @@ class FirmwareLoop:
         """
         xr = self.reference.advance()  # lines 148–173, before anything else
         codes = (mode_filter(adc_left), mode_filter(adc_right))  # lines 186–199
+        lut = self.range_lut
         for i in (0, 1):  # lines 201–212
-            self.range_mm[i] = F32(range_from_code(codes[i], i))
+            self.range_mm[i] = F32(lut[i, codes[i]])
         return self._finish(xr, x_ref, codes[0], codes[1])
 
     def reading(
@@ -856,8 +883,8 @@ class FirmwareLoop:
         Mode filter, mapping, validity and handover (lines 186–248) without touching the
         loop's state: for a caller that needs the reading itself (e.g. to pre-fill filters).
         """
-        left = range_from_code(mode_filter(adc_left), 0)
-        right = range_from_code(mode_filter(adc_right), 1)
+        left = float(self.range_lut[0, mode_filter(adc_left)])
+        right = float(self.range_lut[1, mode_filter(adc_right)])
         return fuse_position(left, right) if readings_valid(left, right) else 0.0
 
     def step_ranges(
@@ -1060,7 +1087,9 @@ class PDController(Controller):
     (``valid_limit = 1``), so an invalid reading drops control for that cycle only, as the
     firmware's validity logic would, and it returns at the next valid one.
 
-    - ``obs_mode="adc"``: the whole firmware loop (:class:`FirmwareLoop`) on the raw windows.
+    - ``obs_mode="adc"``: the whole firmware loop (:class:`FirmwareLoop`) on the raw windows,
+      with the calibration table of the environment's sensor pair (``sensors.range_lut``: a
+      randomised bench is recalibrated unless ``Randomization.recalibrate_sensors`` is off).
     - ``obs_mode="sensor"``: the environment already ran the mode filter, the mapping, the
       validity logic and the handover with the same code (:mod:`ballbeam_env.sensors`), so the
       controller starts at the position reading (``x_fused``, ``reading_valid``) with
@@ -1119,6 +1148,9 @@ class PDController(Controller):
         self._command_limit = plant.command_limit
         self._plant_K = float(plant.physics.params.K)
         self._dt = float(plant.dt)
+        # The firmware is calibrated for the bench's units: the sensor pair's table of this
+        # episode (seed 1's, or the recalibrated one of a randomised bench), read at each act.
+        self._sensors = plant.sensors if self.obs_mode == "adc" else None
         self.loop = FirmwareLoop(params)
         self.reset()
 
@@ -1173,6 +1205,8 @@ class PDController(Controller):
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         x_ref = float(info["x_ref"])
         core = self.loop.core
+        if self._sensors is not None:
+            self.loop.range_lut = self._sensors.range_lut
         if not self._engaged:
             xt, _ = self._reading(obs)
             for _ in range(self.PREROLL_CYCLES):

@@ -114,6 +114,47 @@ def test_randomized_benches_are_seeded_and_reported() -> None:
     assert info["randomization"] == {}
 
 
+@pytest.mark.parametrize("recalibrate", [True, False])
+def test_randomized_bench_readings_use_the_benchs_calibration(recalibrate: bool) -> None:
+    # A randomised bench is recalibrated for its drawn sensors (Randomization default); the
+    # switch keeps seed 1's table. The sensor readings and the PD's firmware on the raw ADC
+    # windows both map codes with that table.
+    from ballbeam_env.env import Randomization
+    from ballbeam_env.sensors import build_range_lut, calibrated_range_lut, mode_filter_windows
+    from controllers import make_controller
+
+    kwargs = {"randomize": True, "randomization": Randomization(recalibrate_sensors=recalibrate)}
+    env_s = gym.make("BallBeam-v0", **kwargs)
+    env_a = gym.make("BallBeam-v0", obs_mode="adc", **kwargs)
+    obs_s, info_s = env_s.reset(seed=21)
+    obs_a, info_a = env_a.reset(seed=21)
+    assert info_s["randomization"]["recalibrate_sensors"] is recalibrate
+    assert info_s["randomization"] == info_a["randomization"]
+    pair = env_s.unwrapped.sensors
+    own, seed1 = calibrated_range_lut(pair.unit_params), build_range_lut()
+    assert own.tobytes() != seed1.tobytes()  # the drawn units need their own table
+    table = own if recalibrate else seed1
+    assert pair.range_lut.tobytes() == table.tobytes()
+    assert env_a.unwrapped.sensors.range_lut.tobytes() == table.tobytes()
+    pd_s, pd_a = make_controller("pd", env_s), make_controller("pd", env_a)
+    pd_s.reset()
+    pd_a.reset()
+    for _ in range(150):  # 3 s of the random-step reference
+        codes = mode_filter_windows(obs_a)
+        for sensor in (0, 1):  # the env's reading is the table at the window's mode
+            assert obs_s[sensor] == np.float32(float(table[sensor, codes[sensor]]) * 1e-3)
+        action = pd_s.act(obs_s, info_s)
+        assert np.array_equal(pd_a.act(obs_a, info_a), action)  # same readings, same PD
+        obs_s, _, term_s, _, info_s = env_s.step(action)
+        obs_a, _, term_a, _, info_a = env_a.step(action)
+        assert term_s == term_a
+        if term_s:
+            break
+    # Without randomisation the table is seed 1's.
+    gym.make("BallBeam-v0").reset(seed=21)
+    assert BallBeamEnv().sensors.range_lut.tobytes() == seed1.tobytes()
+
+
 def test_pickle_round_trip() -> None:
     env = gym.make("BallBeam-v0", reference="sine", obs_mode="state")
     clone = pickle.loads(pickle.dumps(env))

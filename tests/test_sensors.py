@@ -14,7 +14,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from ballbeam_env import sensor_kernel
 from ballbeam_env.params import bench_params
+from ballbeam_env.sensor_kernel import STATUS_NAMES, mean_position, read_windows
 from ballbeam_env.sensors import (
     MAX_RANGE_MM,
     MID_RANGE_MM,
@@ -25,12 +27,15 @@ from ballbeam_env.sensors import (
     SensorPair,
     SensorParams,
     build_range_lut,
+    calibrated_range_lut,
+    calibration_codes,
     fuse_position,
     fuse_positions,
     mode_filter,
     mode_filter_windows,
     range_from_code,
     ranges_from_codes,
+    reading_status,
     readings_valid,
     transfer_code,
 )
@@ -525,6 +530,59 @@ def test_unit_spread() -> None:
     )
 
 
+def test_the_bench_units_recalibrated_give_the_firmware_table_bit_for_bit() -> None:
+    # Seed 1's calibration procedure on seed 1's own sensors records seed 1's voltLevel table,
+    # so the recalibrated mapping is the firmware's, to the bit.
+    assert calibration_codes(SensorParams()) == VOLT_LEVEL_CODE
+    firmware = build_range_lut()
+    for lut in (
+        calibrated_range_lut(SensorParams()),
+        calibrated_range_lut(SensorParams(crosstalk=False, foldback_peak_mm=55.0)),
+        SensorPair(seed=1).range_lut,
+        SensorPair(seed=1, recalibrate=False).range_lut,
+    ):
+        assert lut.shape == (2, 256) and lut.dtype == np.float32
+        assert lut.tobytes() == firmware.tobytes()
+        assert not lut.flags.writeable
+    for sensor in (0, 1):
+        assert SensorPair(seed=1).range_lut[sensor].tolist() == [
+            range_from_code(c, sensor) for c in range(256)
+        ]
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_a_recalibrated_unit_reads_its_calibration_distances(seed: int) -> None:
+    pair = SensorPair(seed=seed, randomize=True)
+    unit = pair.unit_params
+    assert (unit.gain_left, unit.offset_left_v) != (1.0, 0.0)
+    fixed = SensorPair(seed=seed, randomize=True, recalibrate=False)
+    assert fixed.unit_params == unit  # same draw, seed 1's table
+    assert fixed.range_lut.tobytes() == build_range_lut().tobytes()
+    miscalibration_mm = 0.0
+    for sensor in (0, 1):
+        for j, distance_mm in enumerate(RANGE_LEVEL_MM):
+            # The code this unit holds for a still ball there (no noise, on the 19.5 mV steps).
+            code = int(pair.ideal_codes(x_for(distance_mm, sensor))[sensor])
+            assert code == calibration_codes(unit)[sensor][j]
+            # The recalibrated firmware maps it back to the distance (float32 1/(1/d)) ...
+            assert pair.range_lut[sensor, code] == pytest.approx(distance_mm, rel=1e-6)
+            # ... and seed 1's table, on this unit, generally does not.
+            miscalibration_mm = max(
+                miscalibration_mm, abs(range_from_code(code, sensor) - distance_mm)
+            )
+    # Gain ±13 %, offset ±0.15 V = ±7.7 codes: several mm wrong at least one table point.
+    assert miscalibration_mm > 3.0
+    # The switch is read at each reset.
+    pair.recalibrate = False
+    pair.reset()
+    assert pair.range_lut.tobytes() == build_range_lut().tobytes()
+    pair.recalibrate = True
+    pair.reset()
+    assert pair.range_lut.tobytes() == calibrated_range_lut(pair.unit_params).tobytes()
+    with pytest.raises(ValueError, match="recalibrate"):
+        SensorPair(recalibrate="yes")  # type: ignore[arg-type]
+
+
 def test_raw_trace_matches_fig12_timing() -> None:
     # Seed 1 §2.3.2.2.1 (right sensor): update at sample 135, quiet to 186, 32 pulses from 187
     # to 466 one per 9 samples, quiet from 471 until the next update at 496.
@@ -574,4 +632,64 @@ def test_mean_position_equals_interpolating_every_pulse() -> None:
             pulses = first + np.arange(count) * interval
             expected = np.interp(pulses, pair._hist_t[:n], pair._hist_x[:n]).mean()
             # Closed form per straight segment: equal up to float rounding (1e-12 m).
-            assert pair._mean_position(first, interval, count) == pytest.approx(expected, abs=1e-12)
+            mean = mean_position(pair._hist_t, pair._hist_x, n, first, interval, count)
+            assert mean == pytest.approx(expected, abs=1e-12)
+
+
+# --- the compiled reading equals the firmware functions ------------------------------------------
+_UNITS_FOR_TABLES = [SensorParams(), SensorParams().randomized(np.random.default_rng(5))]
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    windows=st.lists(
+        st.lists(st.integers(0, 255), min_size=36, max_size=36), min_size=2, max_size=2
+    ),
+    near=st.tuples(st.integers(0, 255), st.integers(0, 255)),
+    repeats=st.integers(0, 36),
+    table=st.sampled_from([0, 1]),
+)
+def test_read_windows_equals_the_firmware_functions(
+    windows: list[list[int]], near: tuple[int, int], repeats: int, table: int
+) -> None:
+    # Mostly random windows would always fall into "conflict" or "blind": overwrite the first
+    # `repeats` samples of each with a code, so that every status and every fusion branch
+    # (weighted, left alone, right alone) occurs.
+    raw = np.array(windows, dtype=np.uint8)
+    raw[0, :repeats], raw[1, :repeats] = near
+    lut = calibrated_range_lut(_UNITS_FOR_TABLES[table])
+    left_mm, right_mm, status, xt = read_windows(raw, lut)
+    codes = mode_filter_windows(raw)
+    expected_left = float(lut[0, codes[0]])
+    expected_right = float(lut[1, codes[1]])
+    assert (left_mm, right_mm) == (expected_left, expected_right)
+    assert STATUS_NAMES[status] == reading_status(expected_left, expected_right)
+    if status == 0:
+        assert xt == fuse_position(expected_left, expected_right)  # float32, bit for bit
+    else:
+        assert xt == 0.0
+    # The table the env uses for the bench's units is the firmware's own.
+    if table == 0:
+        assert expected_left == range_from_code(int(codes[0]), 0)
+
+
+def test_read_windows_constants_are_the_listings() -> None:
+    assert (
+        sensor_kernel.MIN_RANGE_MM,
+        sensor_kernel.SET_RANGE_MM,
+        sensor_kernel.MID_RANGE_MM,
+        sensor_kernel.MAX_RANGE_MM,
+    ) == (MIN_RANGE_MM, SET_RANGE_MM, MID_RANGE_MM, MAX_RANGE_MM)
+
+
+def test_adc_windows_into_a_buffer_equals_a_fresh_array_and_checks_the_buffer() -> None:
+    fresh, buffered = SensorPair(seed=8), SensorPair(seed=8)
+    buffer = np.empty((2, 36), dtype=np.uint8)
+    for k in range(40):
+        t, x = k * T_CYCLE, 0.15 * math.sin(2.0 * k * T_CYCLE)
+        expected = fresh.adc_windows(t, x)
+        assert buffered.adc_windows(t, x, out=buffer) is buffer
+        assert np.array_equal(buffer, expected)
+    for bad in (np.empty((2, 35), np.uint8), np.empty((2, 36), np.int32), np.empty((36, 2)).T):
+        with pytest.raises(ValueError, match="out must be"):
+            buffered.adc_windows(1.0, 0.0, out=bad)

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from ballbeam_env import callbacks
+from ballbeam_env import callbacks, servo_kernel
 from ballbeam_env.physics import BallBeamPhysics
 from ballbeam_env.servo import ServoModel, ServoParams
 
@@ -282,3 +282,41 @@ def test_non_finite_commands_are_refused(bad: float) -> None:
 def test_invalid_params_name_the_field(field: str, value: float) -> None:
     with pytest.raises(ValueError, match=field):
         ServoParams().replace(**{field: value})
+
+
+# --- the native control callback ------------------------------------------------------------
+def test_the_native_callback_runs_exactly_the_servo_step_on_this_datas_clock() -> None:
+    # The same bench twice, the same commands: one stepped by MuJoCo through the native
+    # dispatcher, the other with callbacks suspended and the servo's step (servo_kernel.control,
+    # its Python form) called by hand before each mj_step, at that data's time. They must agree
+    # bit for bit: the dispatcher found the right row, read the right clock and wrote the
+    # right ctrl entry, at every physics step.
+    native_physics, native = _bench(0.1)
+    manual_physics, manual = _bench(0.1)
+    model, data = manual_physics.model, manual_physics.data
+    row, actuator = manual._row, model.actuator("servo").id
+    step = servo_kernel.control.py_func
+    for i in range(400):
+        if i % 25 == 0:
+            angle = (12.0 if i % 50 == 0 else -7.5) * DEG
+            native.command_angle(angle)
+            manual.command_angle(angle)
+        native_physics.step()
+        with callbacks.callbacks_suspended():
+            if step(row, data.time):
+                data.ctrl[actuator] = row[servo_kernel.CTRL]
+            mujoco.mj_step(model, data)
+    assert native.stats.pulses == manual.stats.pulses > 0
+    assert np.array_equal(native_physics.data.qpos, data.qpos)
+    assert np.array_equal(native_physics.data.ctrl, data.ctrl)
+
+
+def test_a_data_without_a_servo_is_left_alone_by_the_callback() -> None:
+    physics, servo = _bench()
+    servo.command_angle(10 * DEG)
+    stranger = mujoco.MjData(physics.model)  # same model, no servo registered for it
+    stranger.ctrl[:] = 0.123
+    mujoco.mj_step(physics.model, stranger, nstep=50)
+    assert np.all(stranger.ctrl == 0.123)
+    physics.advance(0.1)  # meanwhile the registered one moves
+    assert physics.horn_angle() > 3 * DEG
