@@ -287,6 +287,10 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
     - v0: initial release (seed 1 bench, GS-5515MG servo, Sharp GP2Y0A21YK0F pair).
     - ``BallBeamQuanser-v0``: seed 2's Quanser BB01 (SRV02 servo through the linkage, resistive
       track, 500 Hz), the same class with ``preset="quanser"``.
+    - v0, 2026-12-15: with ``randomize=True`` a bench's firmware is recalibrated for its drawn
+      sensor units (``Randomization.recalibrate_sensors``, default True; False gives the
+      earlier miscalibrated benches). Nominal episodes are unchanged, bit for bit, as they are
+      by the compiled servo and sensor kernels of the same day.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}

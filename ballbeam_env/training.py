@@ -76,6 +76,7 @@ RUN_KEYS = (
     "frame_stack",
     "env_kwargs",
     "eval_freq",
+    "eval_randomized",
     "checkpoint_freq",
     "vec_env",
     "reward",
@@ -255,10 +256,26 @@ class MixedReference(Reference):
 
 
 def _env_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
-    """Turn the yml's ``env_kwargs`` into ``gymnasium.make`` arguments (``reference: mixed``)."""
+    """Turn the yml's ``env_kwargs`` into ``gymnasium.make`` arguments: ``reference: mixed``,
+    and ``randomization`` given as a mapping of :class:`~ballbeam_env.env.Randomization`'s
+    fields (ranges as two-element lists), e.g. ``--set
+    env_kwargs.randomization.recalibrate_sensors=false``."""
     out = dict(kwargs)
     if out.get("reference") == "mixed":
         out["reference"] = MixedReference(**(out.pop("reference_kwargs", None) or {}))
+    if isinstance(out.get("randomization"), dict):
+        from ballbeam_env.env import Randomization
+
+        fields = {f.name for f in dataclasses.fields(Randomization)}
+        given = out["randomization"]
+        unknown = sorted(set(given) - fields)
+        if unknown:
+            raise ValueError(
+                f"env_kwargs.randomization: unknown field(s) {unknown}; allowed: {sorted(fields)}"
+            )
+        out["randomization"] = Randomization(
+            **{k: tuple(v) if isinstance(v, list) else v for k, v in given.items()}
+        )
     return out
 
 
@@ -425,6 +442,23 @@ EVAL_SCENARIOS = (
     Scenario("random_steps", "random_steps", 1),
 )
 """The issue's tests on the full bench without randomisation (reset seed 1, 60 s each)."""
+
+SELECTION_SEED0 = 500
+"""First reset seed of the randomised benches the training callback selects on (``eval_randomized``
+of them): apart from the held-out checks' 1000–1019 and 2000–2019 (``train/evaluate.py``)."""
+
+
+def selection_scenarios(n_randomized: int) -> tuple[Scenario, ...]:
+    """The training callback's scenarios: :data:`EVAL_SCENARIOS`, then the same three tests on
+    ``n_randomized`` randomised benches (reset seeds ``SELECTION_SEED0 + i``)."""
+    if n_randomized < 0:
+        raise ValueError(f"eval_randomized={n_randomized} must be an integer >= 0")
+    randomized = tuple(
+        Scenario(f"{s.name}@sel{i}", s.reference, SELECTION_SEED0 + i, s.seconds, True)
+        for i in range(n_randomized)
+        for s in EVAL_SCENARIOS
+    )
+    return EVAL_SCENARIOS + randomized
 
 
 @dataclasses.dataclass
@@ -710,7 +744,13 @@ def _make_callbacks(
                 _save_model(model, run_dir / "best" / "best_model.zip", card)
                 _save_atomic(model.get_env().save, run_dir / "best" / "vecnormalize.pkl")
             if self.verbose or run["verbose"]:
-                maes = ", ".join(f"{r.scenario} {1e3 * r.mean_abs_error:.1f}" for r in results)
+                nominal = [r for r in results if not r.randomize]
+                maes = ", ".join(f"{r.scenario} {1e3 * r.mean_abs_error:.1f}" for r in nominal)
+                randomized = [r for r in results if r.randomize]
+                if randomized:
+                    mean = 1e3 * float(np.mean([r.mean_abs_error for r in randomized]))
+                    lost = sum(r.lost for r in randomized)
+                    maes += f"; {len(randomized)} randomised: {mean:.1f}, lost {lost}"
                 print(
                     f"[eval] {steps} steps, {wall:.0f} s: score {score:.3f} "
                     f"(best {self.best:.3f}); mean|e| mm: {maes}",
@@ -751,7 +791,8 @@ def _make_callbacks(
 
     callbacks = [CheckpointCallback(run["checkpoint_freq"]), WallClockCallback()]
     if evaluate:  # the PD's reference scores cost a few seconds: only when evaluating
-        callbacks.append(ScenarioEvalCallback(run["eval_freq"], EVAL_SCENARIOS))
+        scenarios = selection_scenarios(run["eval_randomized"])
+        callbacks.append(ScenarioEvalCallback(run["eval_freq"], scenarios))
     return callbacks
 
 
@@ -893,6 +934,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "n_envs": n_envs,
         "run_dir": str(run_dir),
         "eval_freq": int(float(hp.get("eval_freq", 100_000))),
+        "eval_randomized": int(hp.get("eval_randomized", 0)),
         "checkpoint_freq": int(float(hp.get("checkpoint_freq", 200_000))),
         "verbose": args.verbose,
         "max_wall_s": args.max_wall,

@@ -54,6 +54,13 @@ POLICY_FORMAT = "ballbeam-policy/1"
 DEFAULT_POLICY = "ppo_ballbeam.zip"
 """File name of the shipped policy in ``controllers/policies/``."""
 ALGORITHMS = ("ppo", "ppo_lstm", "sac")
+BASE_CONTROLLERS: dict[str, tuple[str, dict[str, Any]]] = {
+    "pd": ("pd", {}),
+    "lqr_bench": ("lqr", {"tuning": "bench"}),
+}
+"""A residual policy's base controllers: name in the layout -> (registered controller, its
+keyword arguments). ``"pd"``: seed 1's firmware; ``"lqr_bench"``: seed 2's LQR with the bench
+retuning (an integrator on x; docs/controllers.md)."""
 
 
 @dataclass(frozen=True)
@@ -72,7 +79,8 @@ class ObsLayout:
         Whether the previous action is appended to each frame (``obs_mode="sensor"`` already
         carries it as its last entry, so it is not appended there).
     base : str or None
-        A residual policy's base controller (``"pd"``): its action for the frame is appended
+        A residual policy's base controller (a key of :data:`BASE_CONTROLLERS`): its action for
+        the frame is appended
         to each frame, and the applied action is ``clip(base + residual_scale · policy, ±1)``.
         ``None``: the policy's action is applied as it is.
     residual_scale : float
@@ -89,8 +97,11 @@ class ObsLayout:
     def __post_init__(self) -> None:
         if self.n_stack < 1 or self.obs_dim < 1:
             raise ValueError(f"ObsLayout needs n_stack >= 1 and obs_dim >= 1, got {self}")
-        if self.base not in (None, "pd"):
-            raise ValueError(f"ObsLayout base={self.base!r}; allowed values: None, 'pd'")
+        if self.base is not None and self.base not in BASE_CONTROLLERS:
+            raise ValueError(
+                f"ObsLayout base={self.base!r}; allowed values: None, "
+                + ", ".join(repr(name) for name in BASE_CONTROLLERS)
+            )
         if self.base is not None and not 0.0 < self.residual_scale <= 2.0:
             raise ValueError(
                 f"ObsLayout residual_scale={self.residual_scale}: allowed 0 < scale <= 2 "
@@ -153,7 +164,8 @@ class ObsLayout:
             return None
         from controllers.base import make_controller
 
-        return make_controller(self.base, env)
+        name, kwargs = BASE_CONTROLLERS[self.base]
+        return make_controller(name, env, **kwargs)
 
     def apply(self, base_action: float | None, policy_action: float) -> float:
         """The action sent to the environment: the policy's, or base + scale · policy."""

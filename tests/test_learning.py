@@ -16,6 +16,7 @@ import pytest
 
 import ballbeam_env  # noqa: F401 - registers the ids
 from ballbeam_env import training
+from ballbeam_env.env import Randomization
 from controllers import make_controller
 from controllers.ppo import (
     LearnedController,
@@ -117,18 +118,21 @@ def test_wall_budget_stops_training(tmp_path: Path) -> None:
     assert card["num_timesteps"] == 1
 
 
-def test_residual_with_zero_policy_is_the_pd() -> None:
-    """A residual policy that outputs 0 drives the bench exactly as the PD does."""
-    wrapped = training.HistoryWrapper(gym.make("BallBeam-v0"), 4, base="pd", residual_scale=0.5)
+@pytest.mark.parametrize(
+    "base, controller, kwargs", [("pd", "pd", {}), ("lqr_bench", "lqr", {"tuning": "bench"})]
+)
+def test_residual_with_zero_policy_is_its_base(base: str, controller: str, kwargs: dict) -> None:
+    """A residual policy that outputs 0 drives the bench exactly as its base controller does."""
+    wrapped = training.HistoryWrapper(gym.make("BallBeam-v0"), 4, base=base, residual_scale=0.5)
     obs, _ = wrapped.reset(seed=3)
-    assert obs.shape == (4 * 7,)  # 6 sensor values + the PD's action, per frame
+    assert obs.shape == (4 * 7,)  # 6 sensor values + the base's action, per frame
     plain = gym.make("BallBeam-v0")
-    pd = make_controller("pd", plain)
+    pd = make_controller(controller, plain, **kwargs)
     o, info = plain.reset(seed=3)
     pd.reset()
     for _ in range(300):
         a_pd = pd.act(o, info)
-        assert obs[-1] == pytest.approx(float(a_pd[0]), abs=1e-7)  # the frame's PD action
+        assert obs[-1] == pytest.approx(float(a_pd[0]), abs=1e-7)  # the frame's base action
         obs, _, _, _, wi = wrapped.step(np.zeros(1, dtype=np.float32))
         o, _, _, _, info = plain.step(a_pd)
         assert wi["x"] == info["x"] and wi["theta_cmd"] == info["theta_cmd"]
@@ -339,3 +343,41 @@ def test_unknown_card_format_is_refused(env: gym.Env, shipped: Path, tmp_path: P
     (tmp_path / "alien.json").write_text(json.dumps(card))
     with pytest.raises(ValueError, match="alien.json.*something-else/9"):
         make_controller(str(tmp_path / "alien.zip"), env)
+
+
+def test_an_unknown_residual_base_is_refused_naming_the_choices() -> None:
+    with pytest.raises(ValueError, match="base='mpc'.*'pd', 'lqr_bench'"):
+        ObsLayout("sensor", 6, 3, False, base="mpc", residual_scale=0.5)
+
+
+def test_env_kwargs_take_the_randomization_as_a_mapping() -> None:
+    # The yml (or --set env_kwargs.randomization.recalibrate_sensors=false) can describe the
+    # randomised benches; e.g. the shipped policy was trained on miscalibrated ones.
+    kwargs = training._env_kwargs(
+        {"randomize": True, "randomization": {"recalibrate_sensors": False, "deadband_us": [7, 9]}}
+    )
+    r = kwargs["randomization"]
+    assert isinstance(r, Randomization)
+    assert r.recalibrate_sensors is False and r.deadband_us == (7, 9)
+    assert r.backlash_deg == Randomization().backlash_deg  # the rest keeps its defaults
+    env = gym.make("BallBeam-v0", **kwargs)
+    _, info = env.reset(seed=4)
+    assert info["randomization"]["recalibrate_sensors"] is False
+    assert 7 <= info["randomization"]["deadband_us"] <= 9
+    env.close()
+    with pytest.raises(ValueError, match="unknown field.*'gain'"):
+        training._env_kwargs({"randomization": {"gain": 1.0}})
+
+
+def test_the_callback_selects_on_randomised_benches_apart_from_the_held_out_ones() -> None:
+    scenarios = training.selection_scenarios(3)
+    assert scenarios[:3] == training.EVAL_SCENARIOS
+    randomized = scenarios[3:]
+    assert len(randomized) == 9 and all(s.randomize for s in randomized)
+    seeds = {s.seed for s in randomized}
+    assert seeds == {500, 501, 502}
+    # train/evaluate.py's held-out benches (reset seeds 1000-1019, 2000-2019) are never used.
+    assert not seeds & set(range(1000, 1020)) and not seeds & set(range(2000, 2020))
+    assert training.selection_scenarios(0) == training.EVAL_SCENARIOS
+    with pytest.raises(ValueError, match="eval_randomized=-1"):
+        training.selection_scenarios(-1)

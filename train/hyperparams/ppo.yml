@@ -1,6 +1,7 @@
 # PPO with a frame stack on BallBeam-v0 (rl-baselines3-zoo style: one block per environment id).
 # Run keys: n_envs, n_timesteps, policy, normalize, frame_stack, env_kwargs, eval_freq,
-# checkpoint_freq, vec_env, reward, residual; everything else goes to stable_baselines3.PPO.
+# eval_randomized, checkpoint_freq, vec_env, reward, residual; everything else goes to
+# stable_baselines3.PPO.
 # Sized for a 30-minute run on a 2-core machine: 4 SubprocVecEnv workers (batching the policy
 # forward pass over 4 envs is ~15 % faster than 2 on 2 cores), ~500-700 steps/s on a shared
 # machine; `--max-wall 1500` caps the run at 25 min. The shipped policy is this block's best
@@ -15,11 +16,19 @@ BallBeam-v0:
   env_kwargs:
     randomize: true
     reference: mixed        # random steps, squares and sines of random size and period
+    # Train on *miscalibrated* randomised benches (the firmware keeps seed 1's calibration
+    # table for the drawn sensor units, readings off by up to ~50 mm near the ends): a harsher
+    # spread than the recalibrated benches the evaluation uses (Randomization's default). The
+    # shipped policy was trained so; on recalibrated benches it lost no ball (docs/learning.md).
+    randomization:
+      recalibrate_sensors: false
   # A residual on seed 1's PD: the policy sees the PD's action in every frame and adds up to
   # ±scale (action units; 0.5 = ±10°) to it. A plain policy (no `residual` key) learned faster
   # transitions but held 140-150 mm for a 175 mm target (fear of the 225 mm edge) and reached
   # +27 %/-47 %/-34 % against the PD's error (square/sine/steps) in 800k steps; the residual
-  # beat the PD on all three at its first evaluation (100k steps).
+  # beat the PD on all three at its first evaluation (100k steps). `base: lqr_bench` (seed 2's
+  # LQR, bench retuning) is more accurate but overshoots past the sensed travel on some
+  # randomised benches (docs/learning.md, runs 5-7).
   residual:
     base: pd
     scale: 0.5
@@ -49,4 +58,7 @@ BallBeam-v0:
     activation_fn: tanh
     log_std_init: -1.0
   eval_freq: 100000
+  # Randomised benches (reset seeds 500+i) the callback also scores, a lost ball costing 1
+  # (0: the three nominal scenarios only, as for the shipped policy; runs 6-7 used 3).
+  eval_randomized: 0
   checkpoint_freq: 200000
