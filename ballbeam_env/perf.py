@@ -289,11 +289,14 @@ def main(argv: list[str] | None = None) -> int:
     for name, us, note in rows:
         print(f"{name:<{width}}  {us:>9.1f}  {note}")
 
-    one = process_scaling(1, 4 * frames)
-    two = process_scaling(2, 4 * frames)
+    # Alternating rounds, each keeping its best, as above: one slow spell must not decide it.
+    one = two = 0.0
+    for _ in range(3):
+        one = max(one, process_scaling(1, 4 * frames))
+        two = max(two, process_scaling(2, 4 * frames))
     print(
-        f"\nindependent processes: 1 process {one:.0f} steps/s, 2 processes {two:.0f} "
-        f"steps/s = {two / one:.2f} × (≥ 1.7)"
+        f"\nindependent processes (best of 3 alternating rounds): 1 process {one:.0f} steps/s, "
+        f"2 processes {two:.0f} steps/s = {two / one:.2f} × (≥ 1.7)"
     )
     one = _vec_steps_per_s(1, frames)
     two = _vec_steps_per_s(2, frames)
