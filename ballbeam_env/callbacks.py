@@ -99,7 +99,7 @@ def _address_of(typingctx, pointer):  # noqa: ANN001, ANN202
 
 
 def _build_dispatcher() -> object:
-    """Compile the native ``mjcb_control`` (about 0.3 s, once per process)."""
+    """Compile the native ``mjcb_control`` (about 0.6 s, once per process)."""
     from numba import carray
 
     addresses_at = _ADDRESSES.ctypes.data

@@ -28,7 +28,7 @@ BallBeam-v0:
   # +27 %/-47 %/-34 % against the PD's error (square/sine/steps) in 800k steps; the residual
   # beat the PD on all three at its first evaluation (100k steps). `base: lqr_bench` (seed 2's
   # LQR, bench retuning) is more accurate but overshoots past the sensed travel on some
-  # randomised benches (docs/learning.md, runs 5-7).
+  # randomised benches (docs/learning.md, runs 5-8).
   residual:
     base: pd
     scale: 0.5
