@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["STATUS_NAMES", "fill_samples", "mean_position", "read_windows"]
+__all__ = ["STATUS_NAMES", "fill_samples", "mean_position", "modes", "read_windows"]
 
 STATUS_NAMES = ("ok", "too_close", "conflict", "blind")
 """``read_windows``' status codes 0–3, named as :func:`ballbeam_env.sensors.reading_status`."""
@@ -47,6 +47,16 @@ def _mode(windows: np.ndarray, row: int) -> int:
         if counts[code] > best_count:
             best_code, best_count = code, counts[code]
     return best_code
+
+
+@njit(cache=True)
+def modes(rows: np.ndarray) -> np.ndarray:
+    """The firmware's mode of each row of a (rows, n ≥ 1) array of codes 0–255 (validated by
+    the caller: ``sensors.mode_filter_windows``)."""
+    out = np.empty(rows.shape[0], dtype=np.intp)
+    for r in range(rows.shape[0]):
+        out[r] = _mode(rows, r)
+    return out
 
 
 @njit(cache=True)

@@ -133,9 +133,10 @@ def mode_filter_windows(windows: ArrayLike) -> NDArray[np.intp]:
 
     Lines 188–199: for each sample ``j`` in sample order, count how many samples equal it; the
     mode becomes ``dataSet[j]`` when that count is *strictly* greater than the best so far. So on
-    a tie the value whose first occurrence comes first in the window wins. Counting once per
-    distinct value (``bincount``) and taking the first index of the largest per-sample count
-    gives exactly that value.
+    a tie the value whose first occurrence comes first in the window wins. Counting every code
+    once (a 256-bin histogram per window) and taking the first sample with the largest count
+    gives exactly that value: :func:`ballbeam_env.sensor_kernel.modes`, the code the
+    environment's reading runs too.
 
     Parameters
     ----------
@@ -157,18 +158,7 @@ def mode_filter_windows(windows: ArrayLike) -> NDArray[np.intp]:
         raise ValueError(
             f"windows must have at least one sample along its last axis, got shape {codes.shape}"
         )
-    return _modes(codes.reshape(-1, codes.shape[-1])).reshape(codes.shape[:-1])
-
-
-def _modes(rows: NDArray[np.intp]) -> NDArray[np.intp]:
-    """The firmware's mode of each row of a (rows, n) array of codes 0–255."""
-    n_rows = rows.shape[0]
-    # One histogram per window, all in one bincount: window r's codes are shifted by 256 r.
-    shifted = rows if n_rows == 1 else rows + (np.arange(n_rows) * _N_CODES)[:, None]
-    counts = np.bincount(shifted.ravel())
-    per_sample = counts[shifted]  # count of each sample's value, in sample order
-    first_best = per_sample.argmax(axis=1)  # argmax returns the first maximum: the tie rule
-    return rows[np.arange(n_rows), first_best]
+    return _kernel.modes(codes.reshape(-1, codes.shape[-1])).reshape(codes.shape[:-1])
 
 
 def mode_filter(window: ArrayLike) -> int:
@@ -193,7 +183,7 @@ def mode_filter(window: ArrayLike) -> int:
     codes = _check_codes(window, "window")
     if codes.ndim != 1 or codes.size == 0:
         raise ValueError(f"window must be one-dimensional and non-empty, got shape {codes.shape}")
-    return int(_modes(codes[None, :])[0])
+    return int(_kernel.modes(codes[None, :])[0])
 
 
 # --- calibration mapping (lines 126–133, 201–212) ----------------------------------------------
