@@ -77,6 +77,7 @@ RUN_KEYS = (
     "env_kwargs",
     "eval_freq",
     "eval_randomized",
+    "eval_settle_weight",
     "checkpoint_freq",
     "vec_env",
     "reward",
@@ -593,17 +594,25 @@ SETTLING_TARGET_S = 1.5
 """The issue's 2 % settling target for the square test's 350 mm steps, s."""
 
 
-def _score(results: Sequence[EpisodeResult], reference: dict[str, float]) -> float:
+DEFAULT_SETTLE_WEIGHT = 0.5
+"""Weight of the settling term in the callback's score (run key ``eval_settle_weight``)."""
+
+
+def _score(
+    results: Sequence[EpisodeResult],
+    reference: dict[str, float],
+    settle_weight: float = DEFAULT_SETTLE_WEIGHT,
+) -> float:
     """Lower is better: mean of mean|e| relative to the reference controller, +1 per lost ball,
-    + 0.5 × the mean excess of the square steps' 2 % settling time over 1.5 s as a fraction of
-    the 5 s window (a step that does not settle in the window counts 5 s)."""
+    + ``settle_weight`` × the mean excess of the square steps' 2 % settling time over 1.5 s as a
+    fraction of the 5 s window (a step that does not settle in the window counts 5 s)."""
     ratios = [r.mean_abs_error / reference[r.scenario] for r in results]
     excess = [
         max(min(st["settling_time"] or 5.0, 5.0) - SETTLING_TARGET_S, 0.0) / 5.0
         for r in results
         for st in r.steps
     ]
-    settle = 0.5 * float(np.mean(excess)) if excess else 0.0
+    settle = settle_weight * float(np.mean(excess)) if excess else 0.0
     return float(np.mean(ratios) + sum(r.lost for r in results) + settle)
 
 
@@ -726,7 +735,7 @@ def _make_callbacks(
                 return LearnedController.from_model(model, algo, layout, norm, env)
 
             results = evaluate_scenarios(factory, self.scenarios)
-            score = _score(results, self.reference)
+            score = _score(results, self.reference, run["eval_settle_weight"])
             for r in results:
                 self.logger.record(f"eval/{r.scenario}_mean_abs_error_mm", 1e3 * r.mean_abs_error)
                 self.logger.record(f"eval/{r.scenario}_lost", int(r.lost))
@@ -735,6 +744,11 @@ def _make_callbacks(
             row = {"timesteps": steps, "wall_time_s": round(wall, 1), "score": round(score, 4)}
             row.update({f"{r.scenario}_mae_mm": round(1e3 * r.mean_abs_error, 2) for r in results})
             row["lost"] = sum(r.lost for r in results)
+            settling = [st["settling_time"] for r in results if not r.randomize for st in r.steps]
+            # The nominal square test's worst 2 % settling, s (inf: unsettled, or no step run).
+            row["settling_max_s"] = max(
+                (math.inf if v is None else v for v in settling), default=math.inf
+            )
             _append_csv(run_dir / "eval.csv", row)
             if score < self.best:
                 self.best = score
@@ -935,6 +949,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "run_dir": str(run_dir),
         "eval_freq": int(float(hp.get("eval_freq", 100_000))),
         "eval_randomized": int(hp.get("eval_randomized", 0)),
+        "eval_settle_weight": float(hp.get("eval_settle_weight", DEFAULT_SETTLE_WEIGHT)),
         "checkpoint_freq": int(float(hp.get("checkpoint_freq", 200_000))),
         "verbose": args.verbose,
         "max_wall_s": args.max_wall,
@@ -1110,7 +1125,11 @@ def evaluate_main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="train/evaluate.py", description="Compare controllers on BallBeam-v0."
     )
-    p.add_argument("--controllers", default="pd,ppo", help="names or checkpoint .zip paths")
+    p.add_argument(
+        "--controllers",
+        default="pd,ppo",
+        help="registered names (pd, place, lqr, lqr_bench, lqr_fast, ppo) or checkpoint .zip paths",
+    )
     p.add_argument("--scenarios", default="square,sine,random_steps")
     p.add_argument("--seeds", default="1", help="reset seeds for random_steps, e.g. 1,2,3")
     p.add_argument("--seconds", type=float, default=60.0)

@@ -190,6 +190,7 @@ __all__ = [
     "design_model",
     "observer_model",
     "plant_matrices",
+    "plant_zoh",
     "rotation_coupling",
     "sensor_latency",
     "servo_time_constant",
@@ -212,6 +213,8 @@ CONTROLLER_KWARGS: tuple[str, ...] = (
     "R",
     "observer_poles",
     "kalman_sigma",
+    "reference_poles",
+    "reference_angle_deg",
 )
 """The keyword arguments ``make_controller("place" | "lqr", env, ...)`` accepts."""
 
@@ -463,6 +466,19 @@ def _zoh(A: Matrix, B: Matrix, T: float) -> tuple[Matrix, Matrix]:  # noqa: N803
     return E[:n, :n], E[:n, n:]
 
 
+def plant_zoh(model: BenchModel) -> tuple[Matrix, Matrix]:
+    """The ball and servo (x, ξ, θ_s) of :func:`plant_matrices`, ZOH-discretised at T.
+
+    Returns
+    -------
+    Phi_p : ndarray, shape (3, 3)
+    Gamma_p : ndarray, shape (3, 1)
+        p[k+1] = Φ_p p[k] + Γ_p θ_c[k], with θ_c[k] (rad) held over frame k (δ left out).
+    """
+    A, B = plant_matrices(model)  # noqa: N806
+    return _zoh(A[:3, :3], B[:3], model.T)
+
+
 def design_model(model: BenchModel) -> tuple[Matrix, Matrix]:
     """Discrete control design model, z = (x, ξ, θ_s, θ_c[k−1], ω_c[k−1]), input u = α̈.
 
@@ -483,8 +499,7 @@ def design_model(model: BenchModel) -> tuple[Matrix, Matrix]:
         Units: u in rad/s²; z in m, m/s, rad, rad, rad/s (ξ = ẋ − κ θ̇_s,
         :func:`plant_matrices`).
     """
-    A, B = plant_matrices(model)  # noqa: N806
-    Phi_p, Gam_p = _zoh(A[:3, :3], B[:3], model.T)  # noqa: N806
+    Phi_p, Gam_p = plant_zoh(model)  # noqa: N806
     T = model.T  # noqa: N806
     gen_phi = np.array([[1.0, T], [0.0, 1.0]])
     gen_gam = np.array([[0.5 * T * T], [T]])
@@ -572,6 +587,14 @@ class Tuning:
     lagging by gravity when it lowers the ball's side, the centripetal term), of θ_s, rad
     (the dead band's ±0.4°, over a few frames), and of δ, rad (the angle offset wanders by
     0.06° a frame: it settles in about a second)."""
+    reference_poles: tuple[complex, ...] | None = None
+    """Four s-plane poles, 1/s, of the *reference model* (two degrees of freedom): the design
+    model closed by a gain placed there (the servo's fifth pole kept), its command generator
+    clamped to ±``reference_angle_deg``; the feedback K then tracks the model's state and its
+    α̈ is fed forward. ``None``: seed 2's reference feed (K alone acts on the set-point)."""
+    reference_angle_deg: float = 12.0
+    """°: the reference model's angle clamp (the feedback keeps the firmware's ±15° for its
+    corrections around it)."""
     source: str = ""
     """Where the numbers come from."""
 
@@ -601,8 +624,22 @@ TUNINGS: dict[str, Tuning] = {
             f"Q, R {_BENCH_LQR.source}"
         ),
     ),
+    "fast": Tuning(
+        poles=_SEED_PLACE.poles,
+        q_diag=(20.0, 4.0, 0.0, 0.0),
+        r=_BENCH_LQR.r,
+        estimator="kalman",
+        reference_poles=(-10.0, -11.0, -12.0, -13.0),
+        reference_angle_deg=12.0,
+        source=(
+            "retuned on the simulated bench for fast transfers (docs/controllers.md): a "
+            "reference model (poles −10 … −13 /s, ±12°) tracked by the LQR Q = diag(20, 4, 0, "
+            f"0), R = {_BENCH_LQR.r} (place: poles {_SEED_PLACE.source}); Kalman filter"
+        ),
+    ),
 }
-"""The selectable tunings: ``"seed"`` (seed 2's numbers) and ``"bench"`` (retuned)."""
+"""The selectable tunings: ``"seed"`` (seed 2's numbers), ``"bench"`` (retuned) and ``"fast"``
+(the bench retuning's estimator with a reference model: a two-degree-of-freedom design)."""
 
 
 def _choice(name: str, value: object, allowed: Sequence[str]) -> None:
@@ -653,6 +690,9 @@ class _State:
     """rad: the angle sent last call (after the action's float32 rounding)."""
     omega_c: float = 0.0
     """rad/s: the generator's rate."""
+    z_ref: Matrix | None = None
+    """The reference model's state (x, ξ, θ_s, θ_c, ω_c), shape (5,); None until the first
+    valid reading (or without a reference model)."""
     u: float = 0.0
     """rad/s²: the last α̈."""
     setpoint_us: float | None = None
@@ -690,6 +730,12 @@ class BenchStateFeedback(Controller):
     kalman_sigma : sequence of 4 float, optional
         ``kalman``: standard deviations (reading m; per frame ξ m/s, θ_s rad, δ rad), see
         :attr:`Tuning.kalman_sigma`. Overrides the tuning.
+    reference_poles : sequence of 4 complex, optional
+        s-plane poles, 1/s, of a reference model that the feedback tracks
+        (:attr:`Tuning.reference_poles`); overrides the tuning's (``"fast"``: −10 … −13).
+    reference_angle_deg : float, optional
+        °: the reference model's angle clamp, 0 < angle ≤ the firmware's 15°; only with a
+        reference model. Overrides the tuning.
 
     Attributes
     ----------
@@ -707,6 +753,11 @@ class BenchStateFeedback(Controller):
         ``place``: the z-plane eigenvalues requested for Φ − Γ K.
     requested_observer_poles : ndarray, shape (n_w,), complex, or None
         ``observer``: the z-plane eigenvalues requested for the estimator's error map.
+    K_ref : ndarray, shape (1, 5), or None
+        The reference model's gain (:func:`~controllers.state_feedback.place_gain` on
+        ``reference_poles`` and the servo's e^{−T/τ}); None without a reference model.
+    reference_angle : float
+        rad: the reference model's angle clamp.
 
     Raises
     ------
@@ -736,6 +787,8 @@ class BenchStateFeedback(Controller):
         R: float | None = None,  # noqa: N803
         observer_poles: Sequence[complex] | None = None,
         kalman_sigma: Sequence[float] | None = None,
+        reference_poles: Sequence[complex] | None = None,
+        reference_angle_deg: float | None = None,
     ) -> None:
         _choice("method", method, METHODS)
         _choice("tuning", tuning, tuple(TUNINGS))
@@ -817,6 +870,28 @@ class BenchStateFeedback(Controller):
             self.kalman_sigma = tuple(float(v) for v in sigma)
             self.L = self._kalman_gain(self.kalman_sigma)
         self._C_err = C_err
+
+        # --- reference model (two degrees of freedom) -----------------------------------------
+        ref_poles = t.reference_poles if reference_poles is None else reference_poles
+        self.K_ref: Matrix | None = None
+        if ref_poles is None and reference_angle_deg is not None:
+            raise ValueError(
+                "reference_angle_deg applies only with a reference model (reference_poles, or "
+                f"tuning='fast'); this controller has tuning={tuning!r} and no reference_poles"
+            )
+        angle_deg = t.reference_angle_deg if reference_angle_deg is None else reference_angle_deg
+        self.reference_angle = math.radians(_positive("reference_angle_deg", angle_deg))
+        if self.reference_angle > m.theta_max + 1e-12:
+            raise ValueError(
+                f"reference_angle_deg={angle_deg!r}: allowed 0 < angle <= "
+                f"{math.degrees(m.theta_max):g}° (the generator's clamp)"
+            )
+        if ref_poles is not None:
+            s_ref = _s_poles("reference_poles", ref_poles, 4)
+            self.reference_poles = s_ref
+            z_ref = np.append(np.exp(s_ref * m.T), math.exp(-m.T / m.tau))
+            self.K_ref = place_gain(self.Phi, self.Gamma, z_ref)
+        self._Phi_p, self._Gamma_p = plant_zoh(m)
         self.reset()
 
     def _kalman_gain(self, sigma: Sequence[float]) -> Matrix:
@@ -951,16 +1026,16 @@ class BenchStateFeedback(Controller):
             return np.zeros(1, dtype=np.float32)
         r = float(info["x_ref"])
         theta_ss = -w[DELTA] - m.droop * r
-        dz = np.array(
-            [w[X] - r, w[V], w[TH_S] - theta_ss, s.theta_c - theta_ss, s.omega_c],
-            dtype=float,
-        )
-        u = -float(self.K[0] @ dz)
-        u = min(max(u, -m.accel_max), m.accel_max)
-        omega = min(max(s.omega_c + m.T * u, -m.rate_max), m.rate_max)
-        theta = s.theta_c + 0.5 * m.T * (s.omega_c + omega)
-        if abs(theta) > m.theta_max:
-            theta, omega = math.copysign(m.theta_max, theta), 0.0
+        z_hat = np.array([w[X], w[V], w[TH_S], s.theta_c, s.omega_c], dtype=float)
+        if self.K_ref is None:
+            z_target, u_ff = np.array([r, 0.0, theta_ss, theta_ss, 0.0]), 0.0
+        else:
+            if s.z_ref is None:  # the model starts where the estimate is
+                s.z_ref = z_hat.copy()
+            z_target = s.z_ref
+            u_ff, s.z_ref = self._reference_step(s.z_ref, r, theta_ss)
+        u = u_ff - float(self.K[0] @ (z_hat - z_target))
+        theta, omega, u = self._generator(s.theta_c, s.omega_c, u, m.theta_max)
         # Backlash compensator (seed 1 Eq. 13, the firmware's ramp, made dynamic): at rest the
         # ball's weight holds the beam on the play's flank on its side, β·sign(x) lower than
         # the horn; when the horn accelerates faster than the ball's torque can make the beam
@@ -974,6 +1049,40 @@ class BenchStateFeedback(Controller):
         s.theta_c = theta
         s.omega_c, s.u = omega, u
         return np.array([action], dtype=np.float32)
+
+    def _generator(
+        self, theta: float, omega: float, u: float, angle_max: float
+    ) -> tuple[float, float, float]:
+        """One frame of the command generator: (θ_c, ω_c) driven by α̈ = u, clamped.
+
+        |u| ≤ a_max, |ω_c| ≤ ω_max, |θ_c| ≤ ``angle_max`` (the rate stops at the clamp).
+        Returns the new angle (rad), rate (rad/s) and the α̈ applied (rad/s², after clamping).
+        """
+        m = self.model
+        u = min(max(u, -m.accel_max), m.accel_max)
+        omega_new = min(max(omega + m.T * u, -m.rate_max), m.rate_max)
+        theta_new = theta + 0.5 * m.T * (omega + omega_new)
+        if abs(theta_new) > angle_max:
+            theta_new, omega_new = math.copysign(angle_max, theta_new), 0.0
+        return theta_new, omega_new, u
+
+    def _reference_step(self, z_ref: Matrix, r: float, theta_ss: float) -> tuple[float, Matrix]:
+        """Advance the reference model one frame toward the set-point ``r``.
+
+        The model is the design model (x, ξ, θ_s, θ_c, ω_c) closed by ``K_ref`` about the
+        steady state z_ss = (r, 0, θ_ss, θ_ss, 0), with its own command generator clamped to
+        ±``reference_angle``; it has no noise, delay or flaw, so it can be fast where the
+        feedback on the delayed estimate could not. Returns the α̈ it applied (fed forward,
+        rad/s²: (ω_c[k] − ω_c[k−1])/T, the clamps included) and its next state.
+        """
+        m = self.model
+        z_ss = np.array([r, 0.0, theta_ss, theta_ss, 0.0])
+        u = -float(self.K_ref[0] @ (z_ref - z_ss))
+        theta, omega, _ = self._generator(z_ref[TH_C], z_ref[OM_C], u, self.reference_angle)
+        u_applied = (omega - z_ref[OM_C]) / m.T
+        p_ss = z_ss[:3]
+        p = self._Phi_p @ (z_ref[:3] - p_ss) + self._Gamma_p[:, 0] * (theta - theta_ss) + p_ss
+        return u_applied, np.array([p[0], p[1], p[2], theta, omega])
 
     def _pulse_us(self, theta: float) -> float:
         # The environment's pulse path: level + 10 µs/° θ, truncated to whole Timer1 ticks.
@@ -1016,7 +1125,8 @@ class BenchStateFeedback(Controller):
 
         z[k+1] = Φ z[k] + Γ u[k], u[k] = −K (z[k] − z_ss(r[k])) (the control law of
         :meth:`act` with a perfect estimate, no offset δ and no clamps), from the ball at rest
-        at ``x0`` with the servo level.
+        at ``x0`` with the servo level. With a reference model the plant tracking it exactly
+        is the model itself: its response, clamps included.
 
         Parameters
         ----------
@@ -1036,8 +1146,12 @@ class BenchStateFeedback(Controller):
         out = np.empty(r.size)
         for k, rk in enumerate(r):
             th = -self.model.droop * rk
-            z_ss = np.array([rk, 0.0, th, th, 0.0])
-            z = A_cl @ z + (self.Gamma @ self.K @ z_ss)
+            if self.K_ref is not None:
+                # Tracked exactly, the plant is the reference model (clamps included).
+                _, z = self._reference_step(z, rk, th)
+            else:
+                z_ss = np.array([rk, 0.0, th, th, 0.0])
+                z = A_cl @ z + (self.Gamma @ self.K @ z_ss)
             out[k] = z[X]
         return out
 
@@ -1120,3 +1234,15 @@ def _make_place(env: Any, **kwargs: Any) -> Controller:
 @register_controller("lqr")
 def _make_lqr(env: Any, **kwargs: Any) -> Controller:
     return _make(env, "lqr", **kwargs)
+
+
+# The retuned LQRs under their own names, so that name-only interfaces (``ballbeam bench
+# --controllers``, ``train/evaluate.py``, a residual policy's base) can ask for them.
+@register_controller("lqr_bench")
+def _make_lqr_bench(env: Any, **kwargs: Any) -> Controller:
+    return _make(env, "lqr", **{"tuning": "bench", **kwargs})
+
+
+@register_controller("lqr_fast")
+def _make_lqr_fast(env: Any, **kwargs: Any) -> Controller:
+    return _make(env, "lqr", **{"tuning": "fast", **kwargs})

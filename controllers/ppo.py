@@ -56,11 +56,13 @@ DEFAULT_POLICY = "ppo_ballbeam.zip"
 ALGORITHMS = ("ppo", "ppo_lstm", "sac")
 BASE_CONTROLLERS: dict[str, tuple[str, dict[str, Any]]] = {
     "pd": ("pd", {}),
-    "lqr_bench": ("lqr", {"tuning": "bench"}),
+    "lqr_bench": ("lqr_bench", {}),
+    "lqr_fast": ("lqr_fast", {}),
 }
 """A residual policy's base controllers: name in the layout -> (registered controller, its
 keyword arguments). ``"pd"``: seed 1's firmware; ``"lqr_bench"``: seed 2's LQR with the bench
-retuning (an integrator on x; docs/controllers.md)."""
+retuning (an integrator on x; docs/controllers.md); ``"lqr_fast"``: the same with a reference
+model that it tracks (``tuning="fast"``, a two-degree-of-freedom design)."""
 
 
 @dataclass(frozen=True)
@@ -420,7 +422,6 @@ class LearnedController(Controller):
         value = self.layout.apply(base, float(np.asarray(action, dtype=np.float64).reshape(-1)[0]))
         self._last_action = value
         return np.array([value], dtype=np.float32)
-
 
     def _ppo_action(self, stacked: np.ndarray) -> np.ndarray:
         """``model.predict(stacked, deterministic=True)`` for a PPO policy, without its

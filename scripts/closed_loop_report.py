@@ -4,7 +4,8 @@ Seed 1 §5.2: square reference, period 20 s, amplitude 175 mm (the environment's
 reference with those keyword arguments), here for 60 s (three periods, five set-point changes
 of 350 mm), on the full bench (GS-5515MG servo, Sharp sensors, ``obs_mode="sensor"``, no
 randomisation). Every controller runs with the seeds' tuning and, for ``place`` and ``lqr``,
-with the retuning for the simulated bench (``tuning="bench"``).
+with the retuning for the simulated bench (``tuning="bench"``); ``lqr`` also with the reference
+model that it tracks (``tuning="fast"``).
 
 For each run it prints (Markdown):
 
@@ -55,8 +56,10 @@ RUNS: tuple[tuple[str, dict[str, Any]], ...] = (
     ("place", {"tuning": "bench"}),
     ("lqr", {"tuning": "seed"}),
     ("lqr", {"tuning": "bench"}),
+    ("lqr", {"tuning": "fast"}),
 )
-"""(controller, keyword arguments) of every row: the seeds' tunings and the bench retuning."""
+"""(controller, keyword arguments) of every row: the seeds' tunings, the bench retuning and the
+reference-model design (``tuning="fast"``)."""
 
 ABLATION_RUNS: tuple[tuple[str, dict[str, Any]], ...] = (
     ("place", {"tuning": "seed"}),

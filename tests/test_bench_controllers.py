@@ -55,6 +55,7 @@ CASES = [
     ("lqr", {}),
     ("place", {"tuning": "bench"}),
     ("lqr", {"tuning": "bench"}),
+    ("lqr", {"tuning": "fast"}),
 ]
 _RUNS: dict[tuple[str, str], dict[str, Any]] = {}
 
@@ -374,6 +375,87 @@ def test_observer_converges_on_the_sharp_sensors(seed: int) -> None:
 
 
 # --------------------------------------------------------------------------------------------
+# The reference model (tuning="fast")
+# --------------------------------------------------------------------------------------------
+
+
+def test_fast_tuning_is_the_bench_estimator_with_a_reference_model(env: gymnasium.Env) -> None:
+    """``fast``: the bench's Kalman filter and R, a heavier Q, and a reference model whose gain
+    places Φ − Γ K_ref at e^{pT} for the requested poles and the servo's own e^{−T/τ}."""
+    fast, bench = TUNINGS["fast"], TUNINGS["bench"]
+    assert fast.estimator == bench.estimator == "kalman" and fast.r == bench.r
+    assert fast.reference_poles is not None and bench.reference_poles is None
+    ctrl = make_controller("lqr", env, tuning="fast")
+    m = bench_model(env)
+    requested = np.append(np.exp(np.asarray(fast.reference_poles) * m.T), math.exp(-m.T / m.tau))
+    assert np.allclose(ctrl.K_ref, place_gain(ctrl.Phi, ctrl.Gamma, requested), rtol=1e-12)
+    eig = np.linalg.eigvals(ctrl.Phi - ctrl.Gamma @ ctrl.K_ref)
+    assert np.allclose(np.poly(eig), np.poly(requested), atol=1e-9)
+    assert ctrl.reference_angle == pytest.approx(math.radians(fast.reference_angle_deg))
+    # The feedback tracking the model is still the LQR of the tuning's weights.
+    Q = np.diag([*fast.q_diag[:3], 0.0, fast.q_diag[3]])  # noqa: N806
+    assert np.allclose(ctrl.K, dlqr_gain(ctrl.Phi, ctrl.Gamma, Q, fast.r)[0], rtol=1e-9)
+    # The registered names of the retunings: the same controllers, keyword arguments still apply.
+    named = make_controller("lqr_fast", env)
+    assert (named.method, named.tuning) == ("lqr", "fast") and np.array_equal(named.K, ctrl.K)
+    assert make_controller("lqr_bench", env).tuning == "bench"
+    assert make_controller("lqr_fast", env, tuning="bench").K_ref is None
+    # No reference model: no K_ref, and reference_poles alone adds one to any tuning.
+    assert make_controller("lqr", env, tuning="bench").K_ref is None
+    assert make_controller("place", env, reference_poles=[-9, -10, -11, -12]).K_ref is not None
+
+
+def test_reference_model_transfers_in_about_a_second(env: gymnasium.Env) -> None:
+    """The model's own 350 mm step (what perfect tracking gives, ``linear_response``).
+
+    Under its ±12° clamp the ball accelerates at most K sin 12° (1.39 m/s² on this bench), so
+    even without braking it needs √(2 · 0.98 · 0.35 m / 1.39 m/s²) = 0.70 s to cover 98 % of
+    the step; the model settles (2 %) within 1.1 s (measured 0.97 s) with its overshoot inside
+    the 2 % band (the clamp's wind-up: 1.7 %), where the feedback's own design (the bench LQR
+    without the model) takes 2.8 s.
+    """
+    from ballbeam_env.metrics import step_metrics
+
+    n = 250
+    r = np.full(n, AMPLITUDE)
+    t = np.r_[0.0, 0.02 * np.arange(1, n + 1)]
+    fast = make_controller("lqr", env, tuning="fast").linear_response(r, -AMPLITUDE)
+    slow = make_controller("lqr", env, tuning="bench").linear_response(r, -AMPLITUDE)
+    m_fast = step_metrics(t, np.r_[-AMPLITUDE, fast], y0=-AMPLITUDE, y_final=AMPLITUDE)
+    m_slow = step_metrics(t, np.r_[-AMPLITUDE, slow], y0=-AMPLITUDE, y_final=AMPLITUDE)
+    K = bench_model(env).K  # noqa: N806
+    no_braking = math.sqrt(2.0 * 0.98 * STEP / (K * math.sin(math.radians(12.0))))
+    assert no_braking < m_fast.settling_time <= 1.1
+    assert m_fast.overshoot < 0.02
+    assert m_slow.settling_time > 2.0 * m_fast.settling_time
+
+
+def test_fast_tuning_transfers_faster_on_the_bench() -> None:
+    """On the full bench the model is tracked: every 350 mm change of the square test enters
+    the 5 % band within 1.5 s (measured 1.02–1.35 s over seeds 0–2; the bench tuning: 1.34–1.54 s),
+    and the mean |e| is below the bench tuning's."""
+    from ballbeam_env.metrics import step_metrics
+
+    fast, bench = _square_run("lqr", {"tuning": "fast"}), _square_run("lqr", {"tuning": "bench"})
+    changes = [k for k in np.nonzero(np.diff(fast["x_ref"]))[0] if k + 250 <= fast["x"].size]
+    assert len(changes) == 5
+    for k in changes:
+        seg = slice(k, k + 250)
+        m = step_metrics(
+            fast["t"][seg],
+            fast["x"][seg],
+            y0=float(fast["x_ref"][k]),
+            y_final=float(fast["x_ref"][k + 1]),
+            band=0.05,
+            t0=float(fast["t"][k]),
+        )
+        assert m.settling_time <= 1.5, f"change at {fast['t'][k]:.2f} s: {m.settling_time:.2f} s"
+    e_fast = np.mean(np.abs(fast["x"] - fast["x_ref"]))
+    e_bench = np.mean(np.abs(bench["x"] - bench["x_ref"]))
+    assert e_fast < e_bench
+
+
+# --------------------------------------------------------------------------------------------
 # Bad input
 # --------------------------------------------------------------------------------------------
 
@@ -381,7 +463,7 @@ def test_observer_converges_on_the_sharp_sensors(seed: int) -> None:
 @pytest.mark.parametrize(
     ("name", "kwargs", "named"),
     [
-        ("place", {"tuning": "fast"}, "tuning"),
+        ("place", {"tuning": "quick"}, "tuning"),
         ("lqr", {"tuning": None}, "tuning"),
         ("place", {"estimator": "ukf"}, "estimator"),
         ("place", {"foo": 1}, "foo"),
@@ -402,6 +484,11 @@ def test_observer_converges_on_the_sharp_sensors(seed: int) -> None:
         ("place", {"estimator": "kalman", "observer_poles": [-8] * 4}, "observer_poles"),
         ("place", {"kalman_sigma": [1e-3] * 4}, "kalman_sigma"),
         ("place", {"tuning": "bench", "kalman_sigma": [1e-3, 0.1, 0.0, 1e-3]}, "kalman_sigma"),
+        ("lqr", {"reference_angle_deg": 10.0}, "reference_angle_deg"),
+        ("lqr", {"tuning": "fast", "reference_angle_deg": 16.0}, "reference_angle_deg"),
+        ("lqr", {"tuning": "fast", "reference_angle_deg": 0.0}, "reference_angle_deg"),
+        ("lqr", {"reference_poles": [-10, -11, -12]}, "reference_poles"),
+        ("place", {"reference_poles": [-10, 11, -12, -13]}, "reference_poles"),
         ("pd", {"foo": 1.0}, "foo"),
         ("pd", {"wave": 1}, "wave"),
         ("pd", {"Kp": 50.0}, "Kp"),

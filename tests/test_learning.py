@@ -119,7 +119,12 @@ def test_wall_budget_stops_training(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    "base, controller, kwargs", [("pd", "pd", {}), ("lqr_bench", "lqr", {"tuning": "bench"})]
+    "base, controller, kwargs",
+    [
+        ("pd", "pd", {}),
+        ("lqr_bench", "lqr", {"tuning": "bench"}),
+        ("lqr_fast", "lqr", {"tuning": "fast"}),
+    ],
 )
 def test_residual_with_zero_policy_is_its_base(base: str, controller: str, kwargs: dict) -> None:
     """A residual policy that outputs 0 drives the bench exactly as its base controller does."""
@@ -346,7 +351,7 @@ def test_unknown_card_format_is_refused(env: gym.Env, shipped: Path, tmp_path: P
 
 
 def test_an_unknown_residual_base_is_refused_naming_the_choices() -> None:
-    with pytest.raises(ValueError, match="base='mpc'.*'pd', 'lqr_bench'"):
+    with pytest.raises(ValueError, match="base='mpc'.*'pd', 'lqr_bench', 'lqr_fast'"):
         ObsLayout("sensor", 6, 3, False, base="mpc", residual_scale=0.5)
 
 
@@ -381,3 +386,37 @@ def test_the_callback_selects_on_randomised_benches_apart_from_the_held_out_ones
     assert training.selection_scenarios(0) == training.EVAL_SCENARIOS
     with pytest.raises(ValueError, match="eval_randomized=-1"):
         training.selection_scenarios(-1)
+
+
+def test_the_score_weighs_settling_by_eval_settle_weight() -> None:
+    """score = mean(mean|e| / reference) + lost balls + w · mean(excess of the 2 % settling time
+    over 1.5 s, as a fraction of the 5 s window; unsettled counts 5 s)."""
+
+    def result(name: str, mae: float, settling: list[float | None], lost: bool = False):
+        steps = [{"t0": 0.0, "size": 0.35, "settling_time": ts} for ts in settling]
+        return training.EpisodeResult(
+            scenario=name, seed=1, randomize=False, seconds=60.0, lost=lost, termination=None,
+            mean_abs_error=mae, rms_error=mae, effort_deg=0.0, steps=steps,
+        )  # fmt: skip
+
+    reference = {"square": 0.04, "sine": 0.08}
+    results = [result("square", 0.02, [1.0, 2.5, None]), result("sine", 0.04, [], lost=True)]
+    ratios = (0.02 / 0.04 + 0.04 / 0.08) / 2
+    excess = (0.0 + 1.0 / 5.0 + 3.5 / 5.0) / 3  # 1.0 s settles in time; None counts 5 s
+    assert training._score(results, reference) == pytest.approx(ratios + 1 + 0.5 * excess)
+    assert training._score(results, reference, 2.0) == pytest.approx(ratios + 1 + 2.0 * excess)
+    assert training.DEFAULT_SETTLE_WEIGHT == 0.5
+
+
+def test_evaluate_takes_a_residual_base_by_name(tmp_path: Path) -> None:
+    """``train/evaluate.py --controllers lqr_fast``: the base controllers by their layout names."""
+    env = gym.make("BallBeam-v0")
+    ctrl = training._controller_factory("lqr_fast")(env)
+    assert (ctrl.method, ctrl.tuning) == ("lqr", "fast") and ctrl.K_ref is not None
+    out = tmp_path / "eval.json"
+    args = ["--controllers", "lqr_fast,pd", "--scenarios", "square", "--seconds", "1"]
+    assert training.evaluate_main([*args, "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert set(data) == {"lqr_fast", "pd"}
+    assert data["lqr_fast"][0]["seconds"] == pytest.approx(1.0)
+    env.close()

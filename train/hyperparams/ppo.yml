@@ -1,7 +1,7 @@
 # PPO with a frame stack on BallBeam-v0 (rl-baselines3-zoo style: one block per environment id).
 # Run keys: n_envs, n_timesteps, policy, normalize, frame_stack, env_kwargs, eval_freq,
-# eval_randomized, checkpoint_freq, vec_env, reward, residual; everything else goes to
-# stable_baselines3.PPO.
+# eval_randomized, eval_settle_weight, checkpoint_freq, vec_env, reward, residual; everything
+# else goes to stable_baselines3.PPO.
 # Sized for a 30-minute run on a 2-core machine: 4 SubprocVecEnv workers (batching the policy
 # forward pass over 4 envs is ~15 % faster than 2 on 2 cores), ~500-700 steps/s on a shared
 # machine; `--max-wall 1500` caps the run at 25 min. The shipped policy is this block's best
