@@ -69,7 +69,9 @@ __all__ = [
     "run_episode",
 ]
 
-DEFAULT_CONTROLLERS = ("pd", "ppo")
+DEFAULT_CONTROLLERS = ("pd", "ppo", "lqr_fast")
+"""The default comparison: seed 1's firmware, the shipped policy, and the most accurate classical
+controller (seed 2's LQR tracking a reference model); the first two make the side-by-side video."""
 DT = 0.02
 """s: the environment's control period (one PWM frame)."""
 POLICY_SUFFIXES = (".zip", ".pt", ".pth", ".onnx", ".pkl")

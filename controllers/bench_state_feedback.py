@@ -129,9 +129,22 @@ its five 350 mm steps (the designs themselves: 0 % and 4 %). The retuned ``lqr``
 full bench owes much to the GS-5515MG's damping of this low-gain design: with an ideal servo
 it overshoots 8–10 %, as its linear design (10 %) does.
 
+``tuning="fast"`` (also registered as ``make_controller("lqr_fast", env)``): the bench
+tuning's estimator and R, Q = diag(20, 4, 0, 0), and a *reference model* that the feedback
+tracks (two degrees of freedom). The model is the noise-free design model closed by a gain
+``K_ref`` placed at −10, −11, −12, −13 /s (plus the servo's pole), its own generator clamped to
+±12°; it plans the transfer from the estimate, its α̈ u_ref is fed forward, and the feedback
+acts on the difference::
+
+    u = u_ref − K (ẑ − z_ref),     z_ref ← model(z_ref, r).
+
+A feedback gain on an estimate three frames old cannot be fast; the model can, and the
+feedback only corrects around it (the firmware's ±15° kept for the corrections: a model using
+them all drove the beam to its ±20° stop with the ball near the end, and threw it).
+
 Any choice can also be overridden alone (``poles``, ``Q``, ``R``, ``estimator``,
-``observer_poles``, ``kalman_sigma``); ``scripts/closed_loop_report.py`` measures both
-tunings on seed 1's square test.
+``observer_poles``, ``kalman_sigma``, ``reference_poles``, ``reference_angle_deg``);
+``scripts/closed_loop_report.py`` measures the tunings on seed 1's square test.
 
 Every number the model needs is read from ``env.unwrapped`` when the controller is built:
 change the bench's K or the servo's speed and the gains change.

@@ -23,6 +23,7 @@ For each run it prints (Markdown):
 Usage (from the repository root)::
 
     python scripts/closed_loop_report.py [--seed 0] [--duration 60] [--out FILE]
+        [--ablation] [--estimators] [--settling]
 """
 
 from __future__ import annotations
@@ -381,6 +382,50 @@ def ablation_table(seed: int = 0, duration: float = 60.0) -> str:
     return head + "\n".join(rows) + "\n" + note
 
 
+SETTLING_RUNS: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("lqr", {"tuning": "bench"}),
+    ("lqr", {"tuning": "fast"}),
+)
+"""``--settling`` rows: the 2 % settling time against what the controller is told."""
+
+SETTLING_BENCHES: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("full bench", {}),
+    ("ideal sensors", {"sensor": "ideal"}),
+    ("true state", {"obs_mode": "state"}),
+    ("ideal servo", {"servo": "ideal"}),
+    ("ideal servo, true state", {"servo": "ideal", "obs_mode": "state"}),
+)
+"""``--settling`` columns: the full bench, then its sensing or its servo made ideal."""
+
+
+def settling_table(seeds: Sequence[int] = (0, 1, 2), duration: float = 60.0) -> str:
+    """Worst and best 2 % settling time of the square test's changes, per bench variant.
+
+    Over ``seeds`` (reset seeds: other starts and sensor phases), all five changes each.
+    ``sensor="ideal"`` reads the true position one frame late (no latency, noise or codes);
+    ``obs_mode="state"`` hands the controller the true state now.
+    """
+    head = "| controller | " + " | ".join(label for label, _ in SETTLING_BENCHES)
+    head += " |\n|---|" + "---:|" * len(SETTLING_BENCHES) + "\n"
+    rows = []
+    for name, kw in SETTLING_RUNS:
+        cells = []
+        for _, env_kw in SETTLING_BENCHES:
+            ts, mp = [], []
+            for seed in seeds:
+                r = run_square(name, duration=duration, seed=seed, env_kwargs=env_kw, **kw)
+                steps = [st for st in r.steps() if st.t0 + 5.0 <= r.t[-1]]
+                ts += [st.settling_2 for st in steps]
+                mp += [st.overshoot for st in steps]
+            cells.append(f"{min(ts):.2f}–{max(ts):.2f} / {100 * max(mp):.1f}")
+        rows.append(f"| {_label(name, kw)} | " + " | ".join(cells) + " |")
+    note = (
+        f"\nCells: 2 % settling time of the 350 mm changes, best–worst (s) / worst overshoot (%), "
+        f"over reset seeds {', '.join(map(str, seeds))}.\n"
+    )
+    return head + "\n".join(rows) + "\n" + note
+
+
 def held_beam_errors(
     sensor: str, tuning: str, tilt_deg: float = 1.0, start_frame: int = 25, seed: int = 0
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -461,6 +506,11 @@ def main(argv: Sequence[str] | None = None) -> None:
         action="store_true",
         help="also measure the estimators on a held beam",
     )
+    parser.add_argument(
+        "--settling",
+        action="store_true",
+        help="also measure the 2 %% settling time with the sensing or the servo made ideal",
+    )
     args = parser.parse_args(argv)
     runs = []
     for name, kw in RUNS:
@@ -472,6 +522,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         text += "\n" + ablation_table(seed=args.seed, duration=args.duration)
     if args.estimators:
         text += "\n" + estimator_table(seed=args.seed)
+    if args.settling:
+        text += "\n" + settling_table(duration=args.duration)
     command = "python scripts/closed_loop_report.py " + " ".join(
         sys.argv[1:] if argv is None else argv
     )

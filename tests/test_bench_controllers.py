@@ -455,6 +455,38 @@ def test_fast_tuning_transfers_faster_on_the_bench() -> None:
     assert e_fast < e_bench
 
 
+def test_fast_tuning_settles_within_the_band_when_handed_the_true_state() -> None:
+    """With every servo flaw on but the true state observed (``obs_mode="state"``), the fast
+    tuning settles every 350 mm change within 2 % in 1.3 s with under 1 % overshoot (measured
+    1.18–1.24 s, 0.3 %): what keeps it from that on the full bench is the Sharp pair's reading,
+    not the design or the servo (docs/controllers.md, ``closed_loop_report.py --settling``)."""
+    from ballbeam_env.metrics import step_metrics
+
+    env = gymnasium.make("BallBeam-v0", obs_mode="state", max_episode_steps=3000, **SQUARE)
+    ctrl = make_controller("lqr_fast", env)
+    obs, info = env.reset(seed=0)
+    ctrl.reset()
+    t, x, r = [], [], []
+    for _ in range(3000):
+        r.append(float(info["x_ref"]))
+        obs, _, terminated, truncated, info = env.step(ctrl.act(obs, info))
+        t.append(float(info["t"]))
+        x.append(float(info["x"]))
+        assert not terminated, info.get("termination")
+        if truncated:  # the 60 s time limit
+            break
+    t_a, x_a, r_a = np.asarray(t), np.asarray(x), np.asarray(r)
+    changes = [k for k in np.nonzero(np.diff(r_a))[0] if k + 250 <= t_a.size]
+    assert len(changes) == 5
+    for k in changes:
+        seg = slice(k, k + 250)
+        m = step_metrics(
+            t_a[seg], x_a[seg], y0=float(r_a[k]), y_final=float(r_a[k + 1]), t0=float(t_a[k])
+        )
+        assert m.settling_time <= 1.3 and m.overshoot < 0.01, (t_a[k], m)
+    env.close()
+
+
 # --------------------------------------------------------------------------------------------
 # Bad input
 # --------------------------------------------------------------------------------------------
