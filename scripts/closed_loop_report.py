@@ -43,6 +43,7 @@ import numpy as np
 
 import ballbeam_env  # noqa: F401 - registers BallBeam-v0
 from ballbeam_env.metrics import iae, step_metrics
+from ballbeam_env.sensors import SensorParams
 from controllers import make_controller
 
 SQUARE_TEST: dict[str, Any] = {
@@ -390,12 +391,18 @@ SETTLING_RUNS: tuple[tuple[str, dict[str, Any]], ...] = (
 
 SETTLING_BENCHES: tuple[tuple[str, dict[str, Any]], ...] = (
     ("full bench", {}),
+    (
+        "Sharp pair updating every 20 ms",
+        {"sensor_params": SensorParams(period_left_s=0.02, period_right_s=0.02)},
+    ),
     ("ideal sensors", {"sensor": "ideal"}),
     ("true state", {"obs_mode": "state"}),
     ("ideal servo", {"servo": "ideal"}),
     ("ideal servo, true state", {"servo": "ideal", "obs_mode": "state"}),
 )
-"""``--settling`` columns: the full bench, then its sensing or its servo made ideal."""
+"""``--settling`` columns: the full bench; its Sharp pair updating once per 20 ms frame instead of
+every 39.4 / 37.5 ms (in step with the control loop: a reading is never held over a frame
+boundary); its sensing or its servo made ideal."""
 
 
 def settling_table(seeds: Sequence[int] = (0, 1, 2), duration: float = 60.0) -> str:
