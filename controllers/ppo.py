@@ -54,15 +54,11 @@ POLICY_FORMAT = "ballbeam-policy/1"
 DEFAULT_POLICY = "ppo_ballbeam.zip"
 """File name of the shipped policy in ``controllers/policies/``."""
 ALGORITHMS = ("ppo", "ppo_lstm", "sac")
-BASE_CONTROLLERS: dict[str, tuple[str, dict[str, Any]]] = {
-    "pd": ("pd", {}),
-    "lqr_bench": ("lqr_bench", {}),
-    "lqr_fast": ("lqr_fast", {}),
-}
-"""A residual policy's base controllers: name in the layout -> (registered controller, its
-keyword arguments). ``"pd"``: seed 1's firmware; ``"lqr_bench"``: seed 2's LQR with the bench
-retuning (an integrator on x; docs/controllers.md); ``"lqr_fast"``: the same with a reference
-model that it tracks (``tuning="fast"``, a two-degree-of-freedom design)."""
+BASE_CONTROLLERS: tuple[str, ...] = ("pd", "lqr_bench", "lqr_fast")
+"""A residual policy's base controllers, by their registered names (``make_controller``):
+``"pd"``: seed 1's firmware; ``"lqr_bench"``: seed 2's LQR with the bench retuning (an
+integrator on x; docs/controllers.md); ``"lqr_fast"``: the same with a reference model that it
+tracks (``tuning="fast"``, a two-degree-of-freedom design)."""
 
 
 @dataclass(frozen=True)
@@ -81,9 +77,9 @@ class ObsLayout:
         Whether the previous action is appended to each frame (``obs_mode="sensor"`` already
         carries it as its last entry, so it is not appended there).
     base : str or None
-        A residual policy's base controller (a key of :data:`BASE_CONTROLLERS`): its action for
-        the frame is appended
-        to each frame, and the applied action is ``clip(base + residual_scale · policy, ±1)``.
+        A residual policy's base controller (one of :data:`BASE_CONTROLLERS`): its action for
+        the frame is appended to each frame, and the applied action is
+        ``clip(base + residual_scale · policy, ±1)``.
         ``None``: the policy's action is applied as it is.
     residual_scale : float
         The policy's authority around the base, in action units (1 = the full ±20°).
@@ -166,8 +162,7 @@ class ObsLayout:
             return None
         from controllers.base import make_controller
 
-        name, kwargs = BASE_CONTROLLERS[self.base]
-        return make_controller(name, env, **kwargs)
+        return make_controller(self.base, env)
 
     def apply(self, base_action: float | None, policy_action: float) -> float:
         """The action sent to the environment: the policy's, or base + scale · policy."""

@@ -57,15 +57,19 @@ CASES = [
     ("lqr", {"tuning": "bench"}),
     ("lqr", {"tuning": "fast"}),
 ]
-_RUNS: dict[tuple[str, str], dict[str, Any]] = {}
+_RUNS: dict[tuple[str, str, int, str], dict[str, Any]] = {}
 
 
-def _square_run(name: str, kwargs: dict[str, Any], seed: int = 0) -> dict[str, Any]:
-    """One 60 s square test on the full bench (cached: several tests read the same run)."""
-    key = (name, repr(sorted(kwargs.items())))
+def _square_run(
+    name: str, kwargs: dict[str, Any], seed: int = 0, env_kwargs: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """One 60 s square test, on the full bench unless ``env_kwargs`` say otherwise (cached:
+    several tests read the same run)."""
+    env_kwargs = env_kwargs or {}
+    key = (name, repr(sorted(kwargs.items())), seed, repr(sorted(env_kwargs.items())))
     if key in _RUNS:
         return _RUNS[key]
-    env = gymnasium.make("BallBeam-v0", max_episode_steps=3000, **SQUARE)
+    env = gymnasium.make("BallBeam-v0", max_episode_steps=3000, **SQUARE, **env_kwargs)
     n = int(round(DURATION / env.unwrapped.dt))
     ctrl = make_controller(name, env, **kwargs)
     obs, info = env.reset(seed=seed)
@@ -430,26 +434,29 @@ def test_reference_model_transfers_in_about_a_second(env: gymnasium.Env) -> None
     assert m_slow.settling_time > 2.0 * m_fast.settling_time
 
 
+def _change_metrics(run: dict[str, Any], band: float) -> list[Any]:
+    """``step_metrics`` of each 350 mm change of a square run, over the 5 s after it (the
+    change at 60 s, one frame before the end, is left out)."""
+    from ballbeam_env.metrics import step_metrics
+
+    t, x, x_ref = run["t"], run["x"], run["x_ref"]
+    changes = [k for k in np.nonzero(np.diff(x_ref))[0] if k + 250 <= x.size]
+    assert len(changes) == 5
+    out = []
+    for k in changes:
+        seg = slice(k, k + 250)
+        y0, y1 = float(x_ref[k]), float(x_ref[k + 1])
+        out.append(step_metrics(t[seg], x[seg], y0=y0, y_final=y1, band=band, t0=float(t[k])))
+    return out
+
+
 def test_fast_tuning_transfers_faster_on_the_bench() -> None:
     """On the full bench the model is tracked: every 350 mm change of the square test enters
     the 5 % band within 1.5 s (measured 1.02–1.35 s over seeds 0–2; the bench tuning: 1.34–1.54 s),
     and the mean |e| is below the bench tuning's."""
-    from ballbeam_env.metrics import step_metrics
-
     fast, bench = _square_run("lqr", {"tuning": "fast"}), _square_run("lqr", {"tuning": "bench"})
-    changes = [k for k in np.nonzero(np.diff(fast["x_ref"]))[0] if k + 250 <= fast["x"].size]
-    assert len(changes) == 5
-    for k in changes:
-        seg = slice(k, k + 250)
-        m = step_metrics(
-            fast["t"][seg],
-            fast["x"][seg],
-            y0=float(fast["x_ref"][k]),
-            y_final=float(fast["x_ref"][k + 1]),
-            band=0.05,
-            t0=float(fast["t"][k]),
-        )
-        assert m.settling_time <= 1.5, f"change at {fast['t'][k]:.2f} s: {m.settling_time:.2f} s"
+    for m in _change_metrics(fast, band=0.05):
+        assert m.settling_time <= 1.5, m
     e_fast = np.mean(np.abs(fast["x"] - fast["x_ref"]))
     e_bench = np.mean(np.abs(bench["x"] - bench["x_ref"]))
     assert e_fast < e_bench
@@ -460,31 +467,10 @@ def test_fast_tuning_settles_within_the_band_when_handed_the_true_state() -> Non
     tuning settles every 350 mm change within 2 % in 1.3 s with under 1 % overshoot (measured
     1.18–1.24 s, 0.3 %): what keeps it from that on the full bench is the Sharp pair's reading,
     not the design or the servo (docs/controllers.md, ``closed_loop_report.py --settling``)."""
-    from ballbeam_env.metrics import step_metrics
-
-    env = gymnasium.make("BallBeam-v0", obs_mode="state", max_episode_steps=3000, **SQUARE)
-    ctrl = make_controller("lqr_fast", env)
-    obs, info = env.reset(seed=0)
-    ctrl.reset()
-    t, x, r = [], [], []
-    for _ in range(3000):
-        r.append(float(info["x_ref"]))
-        obs, _, terminated, truncated, info = env.step(ctrl.act(obs, info))
-        t.append(float(info["t"]))
-        x.append(float(info["x"]))
-        assert not terminated, info.get("termination")
-        if truncated:  # the 60 s time limit
-            break
-    t_a, x_a, r_a = np.asarray(t), np.asarray(x), np.asarray(r)
-    changes = [k for k in np.nonzero(np.diff(r_a))[0] if k + 250 <= t_a.size]
-    assert len(changes) == 5
-    for k in changes:
-        seg = slice(k, k + 250)
-        m = step_metrics(
-            t_a[seg], x_a[seg], y0=float(r_a[k]), y_final=float(r_a[k + 1]), t0=float(t_a[k])
-        )
-        assert m.settling_time <= 1.3 and m.overshoot < 0.01, (t_a[k], m)
-    env.close()
+    run = _square_run("lqr_fast", {}, env_kwargs={"obs_mode": "state"})
+    assert run["ended"] is None, f"episode ended: {run['ended']}"
+    for m in _change_metrics(run, band=0.02):
+        assert m.settling_time <= 1.3 and m.overshoot < 0.01, m
 
 
 # --------------------------------------------------------------------------------------------
