@@ -99,9 +99,11 @@ which is u = −K z + K₁ r for seed 2's chain (c = δ = 0, no lag). K from
   torque can make the beam follow (θ̈ beyond g_b x) puts it on the other flank. The position
   is led by the servo's lag so the correction arrives with the ball.
 - dead band: a correction the servo would ignore (within ±4 µs of the pulse it holds) but
-  larger than half of that is sent as held pulse ± (4 µs + one tick), which it executes;
-  otherwise the ball hunts around the set-point in 0.8° steps of the beam (an 8 mm limit
-  cycle with seed 2's LQR).
+  larger than half of that (``deadband_push_fraction``, 0.5; ``"fast"``: 0.1) is sent as
+  held pulse ± (4 µs + one tick), which it executes; otherwise the ball hunts around the
+  set-point in 0.8° steps of the beam (an 8 mm limit cycle with seed 2's LQR). What stays
+  ignored is a dead zone: the estimator's δ̂ absorbs the unexecuted command, and the ball
+  rests up to (ignored angle) / (feedback angle per metre) off the set-point.
 
 The estimator is fed θ_c, not the compensated angle: the compensators cancel the flaws the
 model leaves out.
@@ -130,7 +132,7 @@ full bench owes much to the GS-5515MG's damping of this low-gain design: with an
 it overshoots 8–10 %, as its linear design (10 %) does.
 
 ``tuning="fast"`` (also registered as ``make_controller("lqr_fast", env)``): the bench
-tuning's estimator and R, Q = diag(20, 4, 0, 0), and a *reference model* that the feedback
+tuning's estimator and R, Q = diag(20, 8, 0, 0) (σ_δ = 5e-4 rad), and a *reference model* that the feedback
 tracks (two degrees of freedom). The model is the noise-free design model closed by a gain
 ``K_ref`` placed at −10, −11, −12, −13 /s (plus the servo's pole), its own generator clamped to
 ±12°; it plans the transfer from the estimate, its α̈ u_ref is fed forward, and the feedback
@@ -228,6 +230,7 @@ CONTROLLER_KWARGS: tuple[str, ...] = (
     "kalman_sigma",
     "reference_poles",
     "reference_angle_deg",
+    "deadband_push_fraction",
 )
 """The keyword arguments ``make_controller("place" | "lqr", env, ...)`` accepts."""
 
@@ -608,6 +611,12 @@ class Tuning:
     reference_angle_deg: float = 12.0
     """°: the reference model's angle clamp (the feedback keeps the firmware's ±15° for its
     corrections around it)."""
+    deadband_push_fraction: float = 0.5
+    """The dead-band compensator pushes a correction past the servo's band when it is at least
+    this fraction of the half band (4 µs on the bench); smaller ones are sent as they are and
+    ignored by the servo. The ignored range is a dead zone of the loop: with ``"fast"``'s gain
+    of 0.043° per mm of position error, 0.5 (2 µs, 0.2°) lets the ball rest up to ≈ 5 mm off
+    the set-point, most of the 2 % band of a 350 mm step."""
     source: str = ""
     """Where the numbers come from."""
 
@@ -639,15 +648,18 @@ TUNINGS: dict[str, Tuning] = {
     ),
     "fast": Tuning(
         poles=_SEED_PLACE.poles,
-        q_diag=(20.0, 4.0, 0.0, 0.0),
+        q_diag=(20.0, 8.0, 0.0, 0.0),
         r=_BENCH_LQR.r,
         estimator="kalman",
+        kalman_sigma=(2e-3, 0.1, 3e-3, 5e-4),
         reference_poles=(-10.0, -11.0, -12.0, -13.0),
         reference_angle_deg=12.0,
+        deadband_push_fraction=0.1,
         source=(
             "retuned on the simulated bench for fast transfers (docs/controllers.md): a "
-            "reference model (poles −10 … −13 /s, ±12°) tracked by the LQR Q = diag(20, 4, 0, "
-            f"0), R = {_BENCH_LQR.r} (place: poles {_SEED_PLACE.source}); Kalman filter"
+            "reference model (poles −10 … −13 /s, ±12°) tracked by the LQR Q = diag(20, 8, 0, "
+            f"0), R = {_BENCH_LQR.r} (place: poles {_SEED_PLACE.source}); Kalman filter with "
+            "σ_δ = 5e-4 rad; dead-band corrections pushed from 0.4 µs"
         ),
     ),
 }
@@ -749,6 +761,10 @@ class BenchStateFeedback(Controller):
     reference_angle_deg : float, optional
         °: the reference model's angle clamp, 0 < angle ≤ the firmware's 15°; only with a
         reference model. Overrides the tuning.
+    deadband_push_fraction : float, optional
+        0 < fraction ≤ 1: the smallest correction, as a fraction of the servo's half dead
+        band, that the dead-band compensator pushes past the band
+        (:attr:`Tuning.deadband_push_fraction`). Overrides the tuning.
 
     Attributes
     ----------
@@ -802,6 +818,7 @@ class BenchStateFeedback(Controller):
         kalman_sigma: Sequence[float] | None = None,
         reference_poles: Sequence[complex] | None = None,
         reference_angle_deg: float | None = None,
+        deadband_push_fraction: float | None = None,
     ) -> None:
         _choice("method", method, METHODS)
         _choice("tuning", tuning, tuple(TUNINGS))
@@ -905,6 +922,15 @@ class BenchStateFeedback(Controller):
             z_ref = np.append(np.exp(s_ref * m.T), math.exp(-m.T / m.tau))
             self.K_ref = place_gain(self.Phi, self.Gamma, z_ref)
         self._Phi_p, self._Gamma_p = plant_zoh(m)
+        push = t.deadband_push_fraction if deadband_push_fraction is None else deadband_push_fraction
+        if isinstance(push, bool) or not isinstance(push, (int, float, np.number)) or not (
+            0.0 < float(push) <= 1.0
+        ):
+            raise ValueError(
+                f"deadband_push_fraction={push!r}: allowed 0 < fraction <= 1 (of the servo's "
+                "half dead band)"
+            )
+        self.deadband_push_fraction = float(push)
         self.reset()
 
     def _kalman_gain(self, sigma: Sequence[float]) -> Matrix:
@@ -1112,8 +1138,9 @@ class BenchStateFeedback(Controller):
         The GS-5515MG executes a pulse only if it differs from the one it holds by more than
         half its dead band (4 µs, 0.4°), so a slowly varying command moves the beam in
         0.4–0.8° jumps and the ball hunts around the set-point (an 8 mm limit cycle with
-        seed 2's LQR). A correction of at least a quarter band (the half-way point of the
-        ignored range) is sent as held pulse ± (half band + one tick), which the servo does
+        seed 2's LQR). A correction of at least ``deadband_push_fraction`` of the half band
+        (default 0.5, a quarter band: the half-way point of the ignored range; ``"fast"``:
+        0.1, 0.4 µs) is sent as held pulse ± (half band + one tick), which the servo does
         execute; smaller ones are sent as they are (and ignored, as by the servo).
         """
         if self.model.deadband_us <= 0.0:
@@ -1126,7 +1153,7 @@ class BenchStateFeedback(Controller):
         change = pulse - held
         if abs(change) > half:
             s.setpoint_us = pulse
-        elif abs(change) >= 0.5 * half:
+        elif abs(change) >= self.deadband_push_fraction * half:
             step = half + (sp.tick_us if sp.pulse_resolution else 1e-3 * half)
             s.setpoint_us = held + math.copysign(step, change)
             theta = sp.pulse_to_angle(s.setpoint_us)

@@ -464,13 +464,40 @@ def test_fast_tuning_transfers_faster_on_the_bench() -> None:
 
 def test_fast_tuning_settles_within_the_band_when_handed_the_true_state() -> None:
     """With every servo flaw on but the true state observed (``obs_mode="state"``), the fast
-    tuning settles every 350 mm change within 2 % in 1.3 s with under 1 % overshoot (measured
-    1.18–1.24 s, 0.3 %): what keeps it from that on the full bench is the Sharp pair's reading,
-    not the design or the servo (docs/controllers.md, ``closed_loop_report.py --settling``)."""
+    tuning settles every 350 mm change within 2 % in 1.35 s with under 1 % overshoot (measured
+    1.25–1.30 s, 0.4 %): the design and the servo allow it; the full bench's Sharp readings
+    cost the rest (docs/controllers.md, ``closed_loop_report.py --settling``)."""
     run = _square_run("lqr_fast", {}, env_kwargs={"obs_mode": "state"})
     assert run["ended"] is None, f"episode ended: {run['ended']}"
     for m in _change_metrics(run, band=0.02):
-        assert m.settling_time <= 1.3 and m.overshoot < 0.01, m
+        assert m.settling_time <= 1.35 and m.overshoot < 0.01, m
+
+
+def test_fast_tuning_settles_the_square_test_on_the_full_bench() -> None:
+    """On the full bench (seed 0) every 350 mm change settles within 2 % in 1.6 s with under
+    2 % overshoot (measured 1.24–1.54 s, 1.5 %). With the dead-band compensator's default
+    threshold (a quarter band) the ball rests up to ≈ 5 mm off the set-point and drifts out of
+    the 7 mm band after arriving: 1.30–2.74 s (docs/controllers.md)."""
+    run = _square_run("lqr_fast", {})
+    assert run["ended"] is None, f"episode ended: {run['ended']}"
+    for m in _change_metrics(run, band=0.02):
+        assert m.settling_time <= 1.6 and m.overshoot < 0.02, m
+
+
+@pytest.mark.parametrize(("fraction", "pushed"), [(0.5, False), (0.1, True)])
+def test_deadband_push_fraction_sets_the_smallest_correction_sent_past_the_band(
+    env: gymnasium.Env, fraction: float, pushed: bool
+) -> None:
+    """A correction of 1 µs (a quarter of the 4 µs half band) is pushed past the band, to the
+    held pulse + 4.5 µs, only when it exceeds the fraction of the half band; otherwise it is
+    sent as it is and the servo ignores it."""
+    ctrl = make_controller("lqr_fast", env, deadband_push_fraction=fraction)
+    servo = env.unwrapped.servo.params
+    held_us = servo.level_pulse_us
+    theta = math.radians(1.0 / servo.us_per_deg)  # +1 µs
+    sent = ctrl._deadband_compensate(theta)
+    expected_us = held_us + 0.5 * servo.deadband_us + servo.tick_us if pushed else held_us + 1.0
+    assert ctrl._pulse_us(sent) == pytest.approx(expected_us, abs=1e-6)
 
 
 # --------------------------------------------------------------------------------------------
@@ -506,6 +533,9 @@ def test_fast_tuning_settles_within_the_band_when_handed_the_true_state() -> Non
         ("lqr", {"tuning": "fast", "reference_angle_deg": 16.0}, "reference_angle_deg"),
         ("lqr", {"tuning": "fast", "reference_angle_deg": 0.0}, "reference_angle_deg"),
         ("lqr", {"reference_poles": [-10, -11, -12]}, "reference_poles"),
+        ("lqr", {"deadband_push_fraction": 0.0}, "deadband_push_fraction"),
+        ("lqr", {"deadband_push_fraction": 1.5}, "deadband_push_fraction"),
+        ("place", {"deadband_push_fraction": "small"}, "deadband_push_fraction"),
         ("place", {"reference_poles": [-10, 11, -12, -13]}, "reference_poles"),
         ("pd", {"foo": 1.0}, "foo"),
         ("pd", {"wave": 1}, "wave"),

@@ -602,6 +602,31 @@ def test_raw_trace_matches_fig12_timing() -> None:
     assert np.all(trace[135:187] == held) and np.all(trace[467:496] == held)
 
 
+def test_reading_changes_only_in_frames_where_its_sensor_updated() -> None:
+    # A Sharp unit holds its output between updates (datasheet timing chart, seed 1 Fig. 13),
+    # and the mode filter removes the LED spikes, so a sensor's filtered code can change from
+    # one 20 ms frame to the next only if an update fell between the two windows' centres
+    # (ball moving: updates that do not change the code are common at long range).
+    pair = SensorPair(seed=7)
+    params = pair.params
+    frame_s, n_frames = 0.02, 400
+    centre_s = (
+        0.5 * (params.samples_per_window - 1) * params.sample_spacing_s,
+        1.5 * params.samples_per_window * params.sample_spacing_s,
+    )
+    times = np.arange(n_frames) * frame_s
+    x = 0.18 * np.sin(2 * np.pi * times / 4.0)  # 4 s sweeps over most of the travel
+    codes = np.array([mode_filter_windows(pair.adc_windows(t, xi)) for t, xi in zip(times, x)])
+    for sensor in (0, 1):
+        period, phase = pair.periods_s[sensor], pair.phases_s[sensor]
+        update = np.floor((times + centre_s[sensor] - phase) / period)
+        updated = np.diff(update) > 0
+        changed = np.diff(codes[:, sensor]) != 0
+        assert changed.sum() > 50  # the test sees many changes
+        assert not np.any(changed & ~updated)
+        assert updated.sum() == pytest.approx((n_frames - 1) * frame_s / period, abs=1.0)
+
+
 def test_fused_reading_is_noisiest_near_the_centre() -> None:
     # Seed 1 §4.3.2.1, §5.2.1: the position is least certain in the central region (both
     # sensors at mid range, weighted handover, cross-talk), best close to a sensor.
