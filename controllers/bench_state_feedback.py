@@ -132,11 +132,11 @@ full bench owes much to the GS-5515MG's damping of this low-gain design: with an
 it overshoots 8–10 %, as its linear design (10 %) does.
 
 ``tuning="fast"`` (also registered as ``make_controller("lqr_fast", env)``): the bench
-tuning's estimator and R, Q = diag(20, 8, 0, 0) (σ_δ = 5e-4 rad), and a *reference model* that the feedback
-tracks (two degrees of freedom). The model is the noise-free design model closed by a gain
-``K_ref`` placed at −10, −11, −12, −13 /s (plus the servo's pole), its own generator clamped to
-±12°; it plans the transfer from the estimate, its α̈ u_ref is fed forward, and the feedback
-acts on the difference::
+tuning's estimator and R (σ_δ = 5e-4 rad, each reading at its own age), Q = diag(20, 8, 0, 0),
+and a *reference model* that the feedback tracks (two degrees of freedom). The model is the
+noise-free design model closed by a gain ``K_ref`` placed at −10, −11, −12, −13 /s (plus the
+servo's pole), its own generator clamped to ±12°; it plans the transfer from the estimate,
+its α̈ u_ref is fed forward, and the feedback acts on the difference::
 
     u = u_ref − K (ẑ − z_ref),     z_ref ← model(z_ref, r).
 
@@ -177,12 +177,15 @@ from numpy.typing import NDArray
 from scipy.linalg import expm
 
 from ballbeam_env.sensors import (
+    MAX_RANGE_MM,
+    SET_RANGE_MM,
     fuse_position,
     mode_filter_windows,
     readings_valid,
 )
 from controllers.base import Controller, register_controller
 from controllers.pd_predictor import FirmwareParams
+from controllers.sensor_clock import UpdateClock, window_centres_s
 from controllers.state_feedback import (
     SEED2_DESIGNS,
     SEED2_OBSERVER_POLES,
@@ -214,9 +217,11 @@ __all__ = [
 Matrix = NDArray[np.float64]
 Method = Literal["place", "lqr"]
 Estimator = Literal["observer", "kalman"]
+ReadingAge = Literal["mean", "clock"]
 
 METHODS: tuple[str, ...] = ("place", "lqr")
 ESTIMATORS: tuple[str, ...] = ("observer", "kalman")
+READING_AGES: tuple[str, ...] = ("mean", "clock")
 OBS_MODES: tuple[str, ...] = ("sensor", "adc", "state")
 SUPPORTED_PRESETS: tuple[str, ...] = ("ufpa",)
 """Presets :class:`BenchStateFeedback` models: a GS-5515MG servo and a Sharp pair."""
@@ -231,6 +236,7 @@ CONTROLLER_KWARGS: tuple[str, ...] = (
     "reference_poles",
     "reference_angle_deg",
     "deadband_push_fraction",
+    "reading_age",
 )
 """The keyword arguments ``make_controller("place" | "lqr", env, ...)`` accepts."""
 
@@ -617,6 +623,13 @@ class Tuning:
     ignored by the servo. The ignored range is a dead zone of the loop: with ``"fast"``'s gain
     of 0.043° per mm of position error, 0.5 (2 µs, 0.2°) lets the ball rest up to ≈ 5 mm off
     the set-point, most of the 2 % band of a 350 mm step."""
+    reading_age: ReadingAge = "mean"
+    """How old the estimator takes each Sharp reading to be: ``"mean"``, the sensors' mean
+    latency rounded to whole frames (D frames, :func:`sensor_latency`); ``"clock"``, its own
+    age, from each unit's update clock found online (:class:`~controllers.sensor_clock.
+    UpdateClock`): the reading is shifted to the nominal age D T by the estimated velocity,
+    y + v̂ (age − D T), before the filter sees it. Only the Sharp pair has a clock; with
+    ``sensor="ideal"`` or ``obs_mode="state"`` both are the same."""
     source: str = ""
     """Where the numbers come from."""
 
@@ -655,11 +668,13 @@ TUNINGS: dict[str, Tuning] = {
         reference_poles=(-10.0, -11.0, -12.0, -13.0),
         reference_angle_deg=12.0,
         deadband_push_fraction=0.1,
+        reading_age="clock",
         source=(
             "retuned on the simulated bench for fast transfers (docs/controllers.md): a "
             "reference model (poles −10 … −13 /s, ±12°) tracked by the LQR Q = diag(20, 8, 0, "
             f"0), R = {_BENCH_LQR.r} (place: poles {_SEED_PLACE.source}); Kalman filter with "
-            "σ_δ = 5e-4 rad; dead-band corrections pushed from 0.4 µs"
+            "σ_δ = 5e-4 rad, each reading at its own age (the sensors' clocks); dead-band "
+            "corrections pushed from 0.4 µs"
         ),
     ),
 }
@@ -722,6 +737,13 @@ class _State:
     """rad/s²: the last α̈."""
     setpoint_us: float | None = None
     """µs: the pulse the servo holds, as the dead-band compensator models it."""
+    frame: int = 0
+    """Observations seen since the reset (the sensor clocks count time in frames)."""
+    ranges_mm: tuple[float, float] | None = None
+    """The previous frame's (left, right) readings, mm (``reading_age="clock"``)."""
+    reading_age: float | None = None
+    """s: the age of the last reading at the state time, as the clocks give it; None when they
+    do not know it yet (``reading_age="clock"``)."""
 
 
 class BenchStateFeedback(Controller):
@@ -765,6 +787,9 @@ class BenchStateFeedback(Controller):
         0 < fraction ≤ 1: the smallest correction, as a fraction of the servo's half dead
         band, that the dead-band compensator pushes past the band
         (:attr:`Tuning.deadband_push_fraction`). Overrides the tuning.
+    reading_age : {"mean", "clock"}, optional
+        How old each Sharp reading is taken to be (:attr:`Tuning.reading_age`). Overrides the
+        tuning.
 
     Attributes
     ----------
@@ -819,6 +844,7 @@ class BenchStateFeedback(Controller):
         reference_poles: Sequence[complex] | None = None,
         reference_angle_deg: float | None = None,
         deadband_push_fraction: float | None = None,
+        reading_age: str | None = None,
     ) -> None:
         _choice("method", method, METHODS)
         _choice("tuning", tuning, tuple(TUNINGS))
@@ -922,15 +948,34 @@ class BenchStateFeedback(Controller):
             z_ref = np.append(np.exp(s_ref * m.T), math.exp(-m.T / m.tau))
             self.K_ref = place_gain(self.Phi, self.Gamma, z_ref)
         self._Phi_p, self._Gamma_p = plant_zoh(m)
-        push = t.deadband_push_fraction if deadband_push_fraction is None else deadband_push_fraction
-        if isinstance(push, bool) or not isinstance(push, (int, float, np.number)) or not (
-            0.0 < float(push) <= 1.0
+        push = deadband_push_fraction
+        if push is None:
+            push = t.deadband_push_fraction
+        if (
+            isinstance(push, bool)
+            or not isinstance(push, (int, float, np.number))
+            or not (0.0 < float(push) <= 1.0)
         ):
             raise ValueError(
                 f"deadband_push_fraction={push!r}: allowed 0 < fraction <= 1 (of the servo's "
                 "half dead band)"
             )
         self.deadband_push_fraction = float(push)
+        age = t.reading_age if reading_age is None else reading_age
+        _choice("reading_age", age, READING_AGES)
+        self.reading_age = age
+        # The clocks need the Sharp pair's readings: sensor or ADC observations of real units.
+        self._clock_windows: tuple[float, float] | None = None
+        if age == "clock" and m.sensor_latency > 0.0:
+            sp = env.unwrapped.sensors.params  # the nominal units: datasheet range and timing
+            self._clock_windows = window_centres_s(sp)
+            self._clock_periods = (
+                sp.period_nominal_s - sp.period_spread_s,
+                sp.period_nominal_s + sp.period_spread_s,
+            )
+            self._burst_centre = (
+                sp.spike_first_delay_s + 0.5 * (sp.spike_count - 1) * sp.spike_interval_s
+            ) / sp.spike_timing_period_s
         self.reset()
 
     def _kalman_gain(self, sigma: Sequence[float]) -> Matrix:
@@ -953,8 +998,22 @@ class BenchStateFeedback(Controller):
 
     # --- Controller interface ----------------------------------------------------------------
     def reset(self) -> None:
-        """Clear the estimate and the command generator (level beam, no estimate yet)."""
+        """Clear the estimate, the command generator and the sensor clocks (level beam, no
+        estimate yet)."""
         self._s = _State()
+        if getattr(self, "_clock_windows", None) is not None:
+            self._clocks = tuple(UpdateClock(*self._clock_periods) for _ in range(2))
+
+    @property
+    def clocks(self) -> tuple[UpdateClock, UpdateClock] | None:
+        """The (left, right) sensor clocks (``reading_age="clock"`` on the Sharp pair), or
+        None."""
+        return self._clocks if self._clock_windows is not None else None
+
+    @property
+    def reading_age_s(self) -> float | None:
+        """s: the last reading's age at the state time by the clocks (None if unknown)."""
+        return self._s.reading_age
 
     @property
     def estimate(self) -> Matrix | None:
@@ -968,15 +1027,63 @@ class BenchStateFeedback(Controller):
             xi = float(obs[1]) - self.model.kappa * float(obs[3])
             return np.array([obs[0], xi, obs[2]], dtype=float), True
         if mode == "adc":
-            codes = mode_filter_windows(np.asarray(obs))
-            lut = self._sensors.range_lut
-            left, right = float(lut[0, codes[0]]), float(lut[1, codes[1]])
+            left, right = self._ranges_mm(obs)
             if not readings_valid(left, right):
                 return None, False
             return np.array([fuse_position(left, right)]), True
         if obs[3] < 0.5:
             return None, False
         return np.array([float(obs[2])]), True
+
+    def _ranges_mm(self, obs: np.ndarray) -> tuple[float, float]:
+        """(left, right) readings, mm: the observation's, or the firmware's from ADC windows."""
+        if self.model.obs_mode == "adc":
+            codes = mode_filter_windows(np.asarray(obs))
+            lut = self._sensors.range_lut
+            return float(lut[0, codes[0]]), float(lut[1, codes[1]])
+        return float(obs[0]) * 1e3, float(obs[1]) * 1e3
+
+    def _velocity(self, w: Matrix, theta: float) -> float:
+        """m/s: the ball's estimated ẋ = ξ + κ θ̇_s, θ̇_s = (θ_c − θ_s)/τ."""
+        m = self.model
+        return float(w[V] + m.kappa * (theta - w[TH_S]) / m.tau)
+
+    def _clocked_age(self, obs: np.ndarray) -> float | None:
+        """Feed the clocks this frame's readings; return the fused reading's age, s, at the
+        state time (the start of the next frame), or None while a clock it needs is unknown.
+
+        Frame n's windows are sampled at n T (T the frame): a sensor whose reading changed
+        updated in (n T − T + c, n T + c], c its window's centre. Its last update u, period P
+        and burst centre β P give the reading's content time u − P + β P. The fused reading is
+        the nearer sensor's, or both weighted as the firmware weighs them (both beyond
+        ``SET_RANGE_MM``).
+        """
+        s, T = self._s, self.model.T  # noqa: N806
+        ranges = self._ranges_mm(obs)
+        n = s.frame
+        s.frame += 1
+        ages = []
+        for i, clock in enumerate(self._clocks):
+            b = n * T + self._clock_windows[i]
+            if s.ranges_mm is not None and ranges[i] != s.ranges_mm[i]:
+                clock.add_change(b - T, b)
+            last = clock.last_update(b)
+            if last is None:
+                ages.append(None)
+            else:
+                update_s, period_s = last
+                content_s = update_s - period_s + self._burst_centre * period_s
+                ages.append((n + 1) * T - content_s)
+        s.ranges_mm = ranges
+        left, right = ranges
+        if left > SET_RANGE_MM and right > SET_RANGE_MM:
+            w_left = (MAX_RANGE_MM - left) / (2 * MAX_RANGE_MM - left - right)
+            parts = ((w_left, ages[0]), (1.0 - w_left, ages[1]))
+        else:
+            parts = ((1.0, ages[0] if left < right else ages[1]),)
+        if any(age is None for _, age in parts):
+            return None
+        return sum(weight * age for weight, age in parts)
 
     def _initial_estimate(self, y: Matrix, theta: float) -> Matrix:
         # The ball at rest with the servo settled at the command θ (the environment's reset:
@@ -1026,6 +1133,13 @@ class BenchStateFeedback(Controller):
             if not math.isfinite(theta):
                 raise ValueError(f"theta_cmd={theta_cmd!r} must be a finite angle in rad")
         y, valid = self._measurement(obs)
+        if self._clock_windows is not None:
+            s.reading_age = self._clocked_age(obs)
+            if valid and s.w is not None and s.reading_age is not None:
+                # Shift the reading to the age the model reads it at, D frames, by the
+                # estimated velocity ẋ = ξ + κ θ̇_s (θ̇_s = (θ_c − θ_s)/τ).
+                m = self.model
+                y = y + self._velocity(s.w, theta) * (s.reading_age - m.delay * m.T)
         if s.w is None:
             if not valid:  # nothing known yet
                 return None

@@ -616,7 +616,9 @@ def test_reading_changes_only_in_frames_where_its_sensor_updated() -> None:
     )
     times = np.arange(n_frames) * frame_s
     x = 0.18 * np.sin(2 * np.pi * times / 4.0)  # 4 s sweeps over most of the travel
-    codes = np.array([mode_filter_windows(pair.adc_windows(t, xi)) for t, xi in zip(times, x)])
+    codes = np.array(
+        [mode_filter_windows(pair.adc_windows(t, xi)) for t, xi in zip(times, x, strict=True)]
+    )
     for sensor in (0, 1):
         period, phase = pair.periods_s[sensor], pair.phases_s[sensor]
         update = np.floor((times + centre_s[sensor] - phase) / period)
