@@ -78,6 +78,7 @@ RUN_KEYS = (
     "eval_freq",
     "eval_randomized",
     "eval_settle_weight",
+    "eval_settle_scope",
     "checkpoint_freq",
     "vec_env",
     "reward",
@@ -597,19 +598,31 @@ SETTLING_TARGET_S = 1.5
 DEFAULT_SETTLE_WEIGHT = 0.5
 """Weight of the settling term in the callback's score (run key ``eval_settle_weight``)."""
 
+SETTLE_SCOPES = ("all", "nominal")
+"""Run key ``eval_settle_scope``: which episodes' steps the settling term counts: every
+evaluation episode's (``"all"``, the default), or those on the full bench without
+randomisation only (``"nominal"``: the issue's criterion, seed 1's square test)."""
+
 
 def _score(
     results: Sequence[EpisodeResult],
     reference: dict[str, float],
     settle_weight: float = DEFAULT_SETTLE_WEIGHT,
+    settle_scope: str = "all",
 ) -> float:
     """Lower is better: mean of mean|e| relative to the reference controller, +1 per lost ball,
-    + ``settle_weight`` × the mean excess of the square steps' 2 % settling time over 1.5 s as a
-    fraction of the 5 s window (a step that does not settle in the window counts 5 s)."""
+    + ``settle_weight`` × the mean excess of the steps' 2 % settling time over 1.5 s as a
+    fraction of the 5 s window (a step that does not settle in the window counts 5 s), over the
+    episodes ``settle_scope`` names (:data:`SETTLE_SCOPES`)."""
+    if settle_scope not in SETTLE_SCOPES:
+        raise ValueError(
+            f"eval_settle_scope={settle_scope!r}: allowed values: {list(SETTLE_SCOPES)}"
+        )
     ratios = [r.mean_abs_error / reference[r.scenario] for r in results]
     excess = [
         max(min(st["settling_time"] or 5.0, 5.0) - SETTLING_TARGET_S, 0.0) / 5.0
         for r in results
+        if settle_scope == "all" or not r.randomize
         for st in r.steps
     ]
     settle = settle_weight * float(np.mean(excess)) if excess else 0.0
@@ -735,7 +748,9 @@ def _make_callbacks(
                 return LearnedController.from_model(model, algo, layout, norm, env)
 
             results = evaluate_scenarios(factory, self.scenarios)
-            score = _score(results, self.reference, run["eval_settle_weight"])
+            score = _score(
+                results, self.reference, run["eval_settle_weight"], run["eval_settle_scope"]
+            )
             for r in results:
                 self.logger.record(f"eval/{r.scenario}_mean_abs_error_mm", 1e3 * r.mean_abs_error)
                 self.logger.record(f"eval/{r.scenario}_lost", int(r.lost))
@@ -950,10 +965,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         "eval_freq": int(float(hp.get("eval_freq", 100_000))),
         "eval_randomized": int(hp.get("eval_randomized", 0)),
         "eval_settle_weight": float(hp.get("eval_settle_weight", DEFAULT_SETTLE_WEIGHT)),
+        "eval_settle_scope": str(hp.get("eval_settle_scope", "all")),
         "checkpoint_freq": int(float(hp.get("checkpoint_freq", 200_000))),
         "verbose": args.verbose,
         "max_wall_s": args.max_wall,
     }
+    if run["eval_settle_scope"] not in SETTLE_SCOPES:
+        raise ValueError(
+            f"eval_settle_scope={run['eval_settle_scope']!r}: allowed values: {list(SETTLE_SCOPES)}"
+        )
 
     checkpoint = None
     previous_wall = 0.0

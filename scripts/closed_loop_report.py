@@ -405,6 +405,10 @@ every 39.4 / 37.5 ms (in step with the control loop: a reading is never held ove
 boundary); its sensing or its servo made ideal."""
 
 
+SETTLING_TARGET_S = 1.5
+"""s: issue 7's target for the 2 % settling of the square test's 350 mm changes."""
+
+
 def settling_table(seeds: Sequence[int] = (0, 1, 2), duration: float = 60.0) -> str:
     """Worst and best 2 % settling time of the square test's changes, per bench variant.
 
@@ -424,11 +428,15 @@ def settling_table(seeds: Sequence[int] = (0, 1, 2), duration: float = 60.0) -> 
                 steps = [st for st in r.steps() if st.t0 + 5.0 <= r.t[-1]]
                 ts += [st.settling_2 for st in steps]
                 mp += [st.overshoot for st in steps]
-            cells.append(f"{min(ts):.2f}–{max(ts):.2f} / {100 * max(mp):.1f}")
+            within = sum(t <= SETTLING_TARGET_S for t in ts)
+            cells.append(
+                f"{min(ts):.2f}–{max(ts):.2f} / {100 * max(mp):.1f} / {within} of {len(ts)}"
+            )
         rows.append(f"| {_label(name, kw)} | " + " | ".join(cells) + " |")
     note = (
-        f"\nCells: 2 % settling time of the 350 mm changes, best–worst (s) / worst overshoot (%), "
-        f"over reset seeds {', '.join(map(str, seeds))}.\n"
+        "\nCells: 2 % settling time of the 350 mm changes, best–worst (s) / worst overshoot (%) / "
+        f"changes settled within {SETTLING_TARGET_S:g} s, over reset seeds "
+        f"{', '.join(map(str, seeds))}.\n"
     )
     return head + "\n".join(rows) + "\n" + note
 
@@ -518,6 +526,12 @@ def main(argv: Sequence[str] | None = None) -> None:
         action="store_true",
         help="also measure the 2 %% settling time with the sensing or the servo made ideal",
     )
+    parser.add_argument(
+        "--settling-seeds",
+        type=int,
+        default=3,
+        help="--settling: reset seeds 0 … N−1 (default 3)",
+    )
     args = parser.parse_args(argv)
     runs = []
     for name, kw in RUNS:
@@ -530,7 +544,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.estimators:
         text += "\n" + estimator_table(seed=args.seed)
     if args.settling:
-        text += "\n" + settling_table(duration=args.duration)
+        if args.settling_seeds < 1:
+            parser.error(f"--settling-seeds {args.settling_seeds}: allowed an integer >= 1")
+        seeds = tuple(range(args.settling_seeds))
+        text += "\n" + settling_table(seeds=seeds, duration=args.duration)
     command = "python scripts/closed_loop_report.py " + " ".join(
         sys.argv[1:] if argv is None else argv
     )

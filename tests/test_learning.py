@@ -6,6 +6,7 @@ asserted here; it is the measured table of docs/learning.md.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -406,6 +407,18 @@ def test_the_score_weighs_settling_by_eval_settle_weight() -> None:
     assert training._score(results, reference) == pytest.approx(ratios + 1 + 0.5 * excess)
     assert training._score(results, reference, 2.0) == pytest.approx(ratios + 1 + 2.0 * excess)
     assert training.DEFAULT_SETTLE_WEIGHT == 0.5
+    # eval_settle_scope="nominal": a randomised episode's steps do not count toward settling.
+    randomised = dataclasses.replace(result("square", 0.02, [None, None]), randomize=True)
+    reference_r = {**reference}
+    both = [*results, randomised]
+    ratios_r = (0.02 / 0.04 + 0.04 / 0.08 + 0.02 / 0.04) / 3
+    excess_all = (0.0 + 1.0 / 5.0 + 3.5 / 5.0 + 3.5 / 5.0 + 3.5 / 5.0) / 5
+    assert training._score(both, reference_r, 2.0) == pytest.approx(ratios_r + 1 + 2.0 * excess_all)
+    assert training._score(both, reference_r, 2.0, "nominal") == pytest.approx(
+        ratios_r + 1 + 2.0 * excess
+    )
+    with pytest.raises(ValueError, match="eval_settle_scope"):
+        training._score(results, reference, 2.0, "square")
 
 
 def test_evaluate_takes_a_residual_base_by_name(tmp_path: Path) -> None:
