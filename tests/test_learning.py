@@ -271,6 +271,23 @@ def test_shipped_policy_keeps_the_ball_for_10_s_of_the_square_test() -> None:
     assert result.mean_abs_error < 0.1
 
 
+def test_shipped_policy_lands_the_square_steps_within_the_target() -> None:
+    """Issue 7 on seed 1's square test (reset seed 1, the evaluation's): the first three 350 mm
+    steps (at 10, 20 and 30 s) settle within 2 % in 1.5 s (measured 1.30, 1.32 and 1.42 s; all
+    five: 1.29-1.42 s) and over the 35 s the mean |e| is at least 25 % below the PD's."""
+    scenario = training.Scenario("square", "square", 1, seconds=35.0)
+    ppo = training.evaluate_controller(make_controller_rebinding(), scenario)
+    pd = training.evaluate_controller(
+        training._Rebinding(lambda e: make_controller("pd", e)), scenario
+    )
+    assert not ppo.lost and not pd.lost
+    big = [st for st in ppo.steps if abs(st["size"]) > 0.3]
+    assert len(big) == 3
+    for st in big:
+        assert st["settling_time"] is not None and st["settling_time"] <= 1.5, st
+    assert ppo.mean_abs_error <= 0.75 * pd.mean_abs_error
+
+
 def make_controller_rebinding() -> training._Rebinding:
     return training._Rebinding(lambda e: make_controller("ppo", e))
 
