@@ -697,6 +697,14 @@ class SensorParams:
         """s: (left, right) update periods."""
         return (self.period_left_s, self.period_right_s)
 
+    @property
+    def burst_centre_fraction(self) -> float:
+        """The centre of the LED burst that follows an update (its first pulse, then half the
+        pulses' span), as a fraction of the period: the burst is timed on a sensor of period
+        ``spike_timing_period_s`` and scales with the unit's own (one oscillator)."""
+        centre_s = self.spike_first_delay_s + 0.5 * (self.spike_count - 1) * self.spike_interval_s
+        return centre_s / self.spike_timing_period_s
+
     def randomized(self, rng: np.random.Generator) -> SensorParams:
         """Another pair of units, drawn within the datasheet's spread (domain randomisation).
 

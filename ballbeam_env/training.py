@@ -604,6 +604,11 @@ evaluation episode's (``"all"``, the default), or those on the full bench withou
 randomisation only (``"nominal"``: the issue's criterion, seed 1's square test)."""
 
 
+def _check_settle_scope(scope: str) -> None:
+    if scope not in SETTLE_SCOPES:
+        raise ValueError(f"eval_settle_scope={scope!r}: allowed values: {list(SETTLE_SCOPES)}")
+
+
 def _score(
     results: Sequence[EpisodeResult],
     reference: dict[str, float],
@@ -614,10 +619,7 @@ def _score(
     + ``settle_weight`` × the mean excess of the steps' 2 % settling time over 1.5 s as a
     fraction of the 5 s window (a step that does not settle in the window counts 5 s), over the
     episodes ``settle_scope`` names (:data:`SETTLE_SCOPES`)."""
-    if settle_scope not in SETTLE_SCOPES:
-        raise ValueError(
-            f"eval_settle_scope={settle_scope!r}: allowed values: {list(SETTLE_SCOPES)}"
-        )
+    _check_settle_scope(settle_scope)
     ratios = [r.mean_abs_error / reference[r.scenario] for r in results]
     excess = [
         max(min(st["settling_time"] or 5.0, 5.0) - SETTLING_TARGET_S, 0.0) / 5.0
@@ -970,10 +972,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "verbose": args.verbose,
         "max_wall_s": args.max_wall,
     }
-    if run["eval_settle_scope"] not in SETTLE_SCOPES:
-        raise ValueError(
-            f"eval_settle_scope={run['eval_settle_scope']!r}: allowed values: {list(SETTLE_SCOPES)}"
-        )
+    _check_settle_scope(run["eval_settle_scope"])  # before any training, not at the first eval
 
     checkpoint = None
     previous_wall = 0.0

@@ -372,8 +372,7 @@ def sensor_latency(sensor_params: Any) -> float:
     """
     s = sensor_params
     period = 0.5 * (s.period_left_s + s.period_right_s)
-    centre = s.spike_first_delay_s + 0.5 * (s.spike_count - 1) * s.spike_interval_s
-    return period * (1.5 - centre / s.spike_timing_period_s)
+    return period * (1.5 - s.burst_centre_fraction)
 
 
 def bench_model(env: Any) -> BenchModel:
@@ -966,16 +965,16 @@ class BenchStateFeedback(Controller):
         self.reading_age = age
         # The clocks need the Sharp pair's readings: sensor or ADC observations of real units.
         self._clock_windows: tuple[float, float] | None = None
+        self._clocks: tuple[UpdateClock, UpdateClock] | None = None
         if age == "clock" and m.sensor_latency > 0.0:
             sp = env.unwrapped.sensors.params  # the nominal units: datasheet range and timing
             self._clock_windows = window_centres_s(sp)
-            self._clock_periods = (
+            periods = (
                 sp.period_nominal_s - sp.period_spread_s,
                 sp.period_nominal_s + sp.period_spread_s,
             )
-            self._burst_centre = (
-                sp.spike_first_delay_s + 0.5 * (sp.spike_count - 1) * sp.spike_interval_s
-            ) / sp.spike_timing_period_s
+            self._clocks = (UpdateClock(*periods), UpdateClock(*periods))
+            self._burst_centre = sp.burst_centre_fraction
         self.reset()
 
     def _kalman_gain(self, sigma: Sequence[float]) -> Matrix:
@@ -1001,14 +1000,14 @@ class BenchStateFeedback(Controller):
         """Clear the estimate, the command generator and the sensor clocks (level beam, no
         estimate yet)."""
         self._s = _State()
-        if getattr(self, "_clock_windows", None) is not None:
-            self._clocks = tuple(UpdateClock(*self._clock_periods) for _ in range(2))
+        for clock in self._clocks or ():
+            clock.reset()
 
     @property
     def clocks(self) -> tuple[UpdateClock, UpdateClock] | None:
         """The (left, right) sensor clocks (``reading_age="clock"`` on the Sharp pair), or
         None."""
-        return self._clocks if self._clock_windows is not None else None
+        return self._clocks
 
     @property
     def reading_age_s(self) -> float | None:
@@ -1076,7 +1075,7 @@ class BenchStateFeedback(Controller):
                 ages.append((n + 1) * T - content_s)
         s.ranges_mm = ranges
         left, right = ranges
-        if left > SET_RANGE_MM and right > SET_RANGE_MM:
+        if left > SET_RANGE_MM and right > SET_RANGE_MM:  # the firmware's blend (line 240)
             w_left = (MAX_RANGE_MM - left) / (2 * MAX_RANGE_MM - left - right)
             parts = ((w_left, ages[0]), (1.0 - w_left, ages[1]))
         else:
@@ -1133,7 +1132,7 @@ class BenchStateFeedback(Controller):
             if not math.isfinite(theta):
                 raise ValueError(f"theta_cmd={theta_cmd!r} must be a finite angle in rad")
         y, valid = self._measurement(obs)
-        if self._clock_windows is not None:
+        if self._clocks is not None:
             s.reading_age = self._clocked_age(obs)
             if valid and s.w is not None and s.reading_age is not None:
                 # Shift the reading to the age the model reads it at, D frames, by the

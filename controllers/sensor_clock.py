@@ -13,10 +13,10 @@ as it was. :class:`UpdateClock` keeps the set of clocks (u₀, P), updates at u�
 agree with every frame in which the reading changed. Each such frame says: an update fell in
 the window (a, b] between the two samplings, i.e. a < u₀ + k P ≤ b for some whole k. In the
 (u₀, P) plane that is a strip; the feasible set is a convex polygon per consistent numbering k
-of the changes, clipped by each new strip. Several numberings can survive a few changes (a
-change every 40 ms fits P = 20 ms × 2 as well as 40 ms); a wrong one dies as soon as a change
-falls where it has no update, and a change that no polygon explains (a fault, a glitch)
-restarts the clock from that change.
+of the changes, clipped by each new strip. Several numberings can survive a few changes (two
+changes 120 ms apart fit three updates of 40 ms as well as four of 30 ms); a wrong one dies as
+soon as a change falls where it has no update, and a change that no polygon explains (a fault,
+a glitch) restarts the clock from that change.
 
 One wrong clock is not refuted by changes alone for many seconds: the frame's alias, of
 frequency 1/T − 1/P (P = 39.4 ms and 40.6 ms put updates into almost the same frames; they
