@@ -1,0 +1,51 @@
+"""The shared argument checks: real numbers only, the argument's name in every message."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ballbeam_env import checks
+
+
+@pytest.mark.parametrize("bad", ["0.5", 0.5 + 1j, True, None, object(), [1.0]])
+def test_real_refuses_what_is_not_a_real_number(bad: object) -> None:
+    with pytest.raises(ValueError, match=r"^gain="):
+        checks.real("gain", bad)
+
+
+def test_numpy_scalars_are_real_numbers() -> None:
+    assert checks.positive("gain", np.float32(0.5)) == 0.5
+    assert checks.positive_int("n", np.int64(3)) == 3
+    assert checks.finite("x", np.float64(-2.0)) == -2.0
+
+
+@pytest.mark.parametrize(
+    ("fn", "bad"),
+    [
+        (checks.positive, 0.0),
+        (checks.positive, float("inf")),
+        (checks.non_negative, -1e-9),
+        (checks.finite, float("nan")),
+        (checks.positive_int, 0),
+        (checks.positive_int, 2.0),
+    ],
+)
+def test_ranges(fn, bad: object) -> None:
+    with pytest.raises(ValueError, match=r"^v="):
+        fn("v", bad)
+
+
+def test_choice_lists_the_allowed_values() -> None:
+    assert checks.choice("mode", "adc", ("sensor", "adc")) == "adc"
+    with pytest.raises(ValueError, match=r"mode='x'.*'sensor', 'adc'"):
+        checks.choice("mode", "x", ("sensor", "adc"))
+    with pytest.raises(ValueError, match="mode="):
+        checks.choice("mode", ["adc"], ("sensor", "adc"))
+
+
+def test_vector_shape_and_finiteness() -> None:
+    np.testing.assert_array_equal(checks.vector("p", [1, 2], 2), [1.0, 2.0])
+    for bad in ([1.0], [1.0, np.nan], "ab"):
+        with pytest.raises(ValueError, match="p="):
+            checks.vector("p", bad, 2)
