@@ -11,6 +11,7 @@ from __future__ import annotations
 import gc
 import math
 import os
+import tempfile
 
 import imageio.v3 as iio
 import numpy as np
@@ -315,7 +316,7 @@ def test_configure_gl_respects_existing_choices(clean_env, preset: dict) -> None
 
 
 def test_configure_gl_warns_when_too_late(clean_env) -> None:
-    clean_env.setattr(rendering, "_bound_backend", lambda: "glfw")
+    clean_env.setattr(rendering.gl, "_bound_backend", lambda: "glfw")
     with pytest.warns(RuntimeWarning, match="before importing mujoco"):
         configure_gl()
 
@@ -505,7 +506,7 @@ def test_unwritable_directory_simulated(tmp_path, monkeypatch) -> None:
     def refuse(*args, **kwargs):
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr(rendering.tempfile, "mkstemp", refuse)
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
     with pytest.raises(PermissionError, match="not writable") as info:
         VideoWriter(tmp_path / "x.mp4", fps=10)
     assert str(tmp_path) in str(info.value)

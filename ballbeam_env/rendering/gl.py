@@ -1,0 +1,114 @@
+"""The GL backend: choose OSMesa before MuJoCo is imported, and explain a missing context.
+
+MuJoCo binds its GL backend when ``mujoco`` is first imported, from ``MUJOCO_GL``: calling
+:func:`configure_gl` before anything else imports ``mujoco`` is what makes the choice count.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import warnings
+
+__all__ = ["RenderingUnavailableError", "configure_gl"]
+
+_INSTALL_HINT = (
+    "Headless rendering needs OSMesa (software OpenGL): `apt-get install -y libosmesa6` and "
+    "`pip install PyOpenGL`, with MUJOCO_GL=osmesa set before mujoco is first imported "
+    "(ballbeam_env.rendering.configure_gl() sets it when nothing is set and there is no "
+    "display; importing ballbeam_env before mujoco calls it). With a GPU and EGL, "
+    "MUJOCO_GL=egl is faster; with a display, leave MUJOCO_GL unset (GLFW)."
+)
+
+
+# --- GL backend ----------------------------------------------------------------------------
+
+
+class RenderingUnavailableError(RuntimeError):
+    """No OpenGL context could be created for offscreen rendering (see the message's hint)."""
+
+
+def _env_set(name: str) -> bool:
+    # An empty variable counts as unset: that is how MuJoCo reads MUJOCO_GL too (its default).
+    return bool(os.environ.get(name, "").strip())
+
+
+def _bound_backend() -> str | None:
+    """The GL backend MuJoCo bound at import (``"osmesa"``, ``"egl"``, ``"glfw"``...), or None.
+
+    None when MuJoCo's rendering module has not been imported yet, so the environment
+    variables still decide.
+    """
+    module = sys.modules.get("mujoco.rendering.classic.gl_context")
+    if module is None:
+        module = sys.modules.get("mujoco.gl_context")  # older MuJoCo releases
+    if module is None:
+        return None
+    cls = getattr(module, "GLContext", None)
+    if cls is None:
+        return "disabled"
+    # e.g. "mujoco.osmesa" -> "osmesa"; MuJoCo's placeholder for a failed import lives in the
+    # gl_context module itself.
+    name = getattr(cls, "__module__", "") or ""
+    if not name.startswith("mujoco.") or name.endswith("gl_context"):
+        return "unavailable"
+    return name.rsplit(".", 1)[-1]
+
+
+def configure_gl() -> str | None:
+    """Choose OSMesa for MuJoCo when nothing is chosen and there is no display.
+
+    Sets ``MUJOCO_GL=osmesa`` and ``PYOPENGL_PLATFORM=osmesa`` only when neither variable is set
+    (empty counts as unset) and neither ``DISPLAY`` nor ``WAYLAND_DISPLAY`` is; otherwise the
+    user's or the desktop's choice stands. Idempotent: later calls see the variables set and do
+    nothing.
+
+    It must run **before ``mujoco`` is first imported** to have any effect, because MuJoCo
+    binds its GL backend at import time (``ballbeam_env/__init__.py`` calls it first thing).
+    If it sets the variables after MuJoCo has already bound another backend, it warns.
+
+    Returns
+    -------
+    str or None
+        The value of ``MUJOCO_GL`` after the call (None: unset, MuJoCo's default GLFW).
+
+    Warns
+    -----
+    RuntimeWarning
+        When it set ``MUJOCO_GL`` but ``mujoco`` had already been imported with another backend.
+    """
+    nothing_chosen = not (_env_set("MUJOCO_GL") or _env_set("PYOPENGL_PLATFORM"))
+    has_display = _env_set("DISPLAY") or _env_set("WAYLAND_DISPLAY")
+    if nothing_chosen and not has_display:
+        os.environ["MUJOCO_GL"] = "osmesa"
+        os.environ["PYOPENGL_PLATFORM"] = "osmesa"
+        bound = _bound_backend()
+        if bound is not None and bound != "osmesa":
+            warnings.warn(
+                f"configure_gl() set MUJOCO_GL=osmesa after mujoco was imported with the "
+                f"{bound!r} GL backend, so it has no effect in this process. Import ballbeam_env "
+                "(or call configure_gl(), or export MUJOCO_GL=osmesa) before importing mujoco.",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+    return os.environ.get("MUJOCO_GL") or None
+
+
+def _gl_diagnosis(exc: BaseException) -> str:
+    env = ", ".join(
+        f"{name}={os.environ.get(name)!r}"
+        for name in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY", "WAYLAND_DISPLAY")
+    )
+    bound = _bound_backend()
+    mismatch = ""
+    wanted = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if bound is not None and wanted and bound != wanted:
+        mismatch = (
+            f" MuJoCo bound the {bound!r} backend when it was imported, before MUJOCO_GL was "
+            f"set to {wanted!r}: set it before the first `import mujoco`."
+        )
+    return (
+        f"cannot create an OpenGL context for offscreen rendering ({type(exc).__name__}: "
+        f"{exc}). Environment: {env}; MuJoCo's bound backend: {bound!r}.{mismatch} "
+        f"{_INSTALL_HINT}"
+    )
