@@ -1,9 +1,10 @@
 """ballbeam: a faithful MuJoCo simulation of the UFPA ball & beam bench and its flaws.
 
-Importing the package registers the Gymnasium environments (``BallBeam-v0``, seed 1's bench;
-``BallBeamQuanser-v0``, seed 2's Quanser BB01) and, on a machine
-without a display, selects OSMesa for offscreen rendering unless ``MUJOCO_GL`` is already set
-(this only works if ``mujoco`` was not imported before).
+Importing the package registers the Gymnasium environments (``BallBeam-v0``, the UFPA bench of
+Côrte Real (2021); ``BallBeamQuanser-v0``, the Quanser BB01 of Nascimento (2021)) and, on a
+machine without a display, selects OSMesa for offscreen rendering unless ``MUJOCO_GL`` is
+already set (this only works if ``mujoco`` was not imported before). :class:`Randomization`
+(the domain randomisation ranges of ``randomize=True``) is exported here.
 """
 
 from __future__ import annotations
@@ -18,6 +19,10 @@ if not os.environ.get("MUJOCO_GL") and not (
 
 from gymnasium.envs.registration import register  # noqa: E402
 
+from ballbeam_env.randomization import Randomization  # noqa: E402
+
+__all__ = ["Randomization", "__version__"]
+
 __version__ = "0.1.0"
 
 # 30 s episodes (1500 frames of 20 ms). The threshold: see docs/env.md ("reward threshold").
@@ -28,10 +33,10 @@ register(
     reward_threshold=1280.0,
 )
 
-# Seed 2's Quanser BB01: the same class, preset "quanser" with its own servo and sensor. 30 s
-# episodes (15000 samples of 2 ms). The threshold is the mean return of seed 2's pole placement
-# over 20 episodes, rounded down to 10 (scripts/quanser_report.py; docs/quanser.md, "reward
-# threshold").
+# The Quanser BB01 of Nascimento (2021): the same class, preset "quanser" with its own servo and
+# sensor. 30 s episodes (15000 samples of 2 ms). The threshold is the mean return of that
+# study's pole placement over 20 episodes, rounded down to 10 (scripts/quanser_report.py;
+# docs/quanser.md, "reward threshold").
 register(
     id="BallBeamQuanser-v0",
     entry_point="ballbeam_env.env:BallBeamEnv",

@@ -5,13 +5,12 @@ The task layer: it joins :class:`~ballbeam_env.physics.BallBeamPhysics` (the pla
 :class:`~ballbeam_env.sensors.SensorPair` (two Sharp IR sensors and the Arduino's ADC) and adds
 references, rewards, episode ends and domain randomisation. Physics knows nothing of these.
 One class serves every bench: the preset (``"ufpa"``, ``"quanser"``) names the servo and sensor
-fitted to it (seed 2's BB01: :class:`~ballbeam_env.srv02.SRV02Model` and
+fitted to it (the Quanser BB01 of Nascimento (2021): :class:`~ballbeam_env.srv02.SRV02Model` and
 :class:`~ballbeam_env.track_sensor.TrackSensor`), its timing and its travel.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable
 from typing import Any
@@ -21,9 +20,12 @@ import numpy as np
 from gymnasium import spaces, utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
+from ballbeam_env.checks import choice, positive_int
 from ballbeam_env.params import bench_params
 from ballbeam_env.physics import BallBeamPhysics, asset_path
+from ballbeam_env.randomization import Randomization, draw_plant, sensor_unit_info
 from ballbeam_env.references import REFERENCE_NAMES, Reference, make_reference
+from ballbeam_env.rewards import RewardWeights, reward, tolerance
 from ballbeam_env.sensor_kernel import STATUS_NAMES, read_windows
 from ballbeam_env.sensors import SensorPair, SensorParams
 from ballbeam_env.servo import ServoModel, ServoParams
@@ -32,7 +34,7 @@ from ballbeam_env.track_sensor import TrackSensor, TrackSensorParams
 
 __all__ = ["BallBeamEnv", "RewardWeights", "Randomization", "tolerance"]
 
-# Seed 1 bench's choices; every bench allows its own (BenchParams.servo_model, .sensor_model)
+# The UFPA bench's choices; every bench allows its own (BenchParams.servo_model, .sensor_model)
 # and "ideal".
 SERVO_CHOICES = ("gs5515mg", "ideal")
 SENSOR_CHOICES = ("sharp", "ideal")
@@ -60,109 +62,29 @@ _SENSOR_MODELS: dict[str, tuple[type, type]] = {
 }
 
 
-def tolerance(x: float, bound: float, margin: float, value_at_margin: float = 0.1) -> float:
-    """1 for |x| ≤ bound, then a Gaussian fall to ``value_at_margin`` at ``bound + margin``.
-
-    dm_control's ``rewards.tolerance`` with the Gaussian sigmoid, for a scalar.
-    """
-    d = abs(x) - bound
-    if d <= 0.0:
-        return 1.0
-    scale = math.sqrt(-2.0 * math.log(value_at_margin))
-    return math.exp(-0.5 * (d * scale / margin) ** 2)
-
-
-@dataclasses.dataclass(frozen=True)
-class RewardWeights:
-    """Weights and widths of the reward's three parts; the weights sum to 1, so reward ∈ [0, 1].
-
-    ``tracking``: :func:`tolerance` of |x − x_ref| (1 within ``tracking_bound``, 0.1 at
-    ``tracking_bound + tracking_margin``); ``tilt``: 1 − (θ_cmd/θ_max)², small for a level beam;
-    ``smooth``: 1 − (Δa/2)², small for steady commands (a the action in [−1, 1]).
-    """
-
-    tracking: float = 0.8
-    tilt: float = 0.1
-    smooth: float = 0.1
-    tracking_bound: float = 0.005
-    """m: ±5 mm counts as on target (about one sensor code at mid-range)."""
-    tracking_margin: float = 0.1
-    """m: the tracking part falls to 0.1 at 105 mm off target."""
-
-    def __post_init__(self) -> None:
-        for name in ("tracking", "tilt", "smooth", "tracking_bound", "tracking_margin"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"RewardWeights.{name}={value!r} must be a finite number >= 0")
-        if not math.isclose(self.tracking + self.tilt + self.smooth, 1.0, rel_tol=1e-9):
-            raise ValueError("RewardWeights: tracking + tilt + smooth must equal 1")
-        if self.tracking_margin == 0:
-            raise ValueError("RewardWeights.tracking_margin must be > 0")
-
-
-@dataclasses.dataclass(frozen=True)
-class Randomization:
-    """Per-episode domain randomisation ranges (``randomize=True``), uniform draws.
-
-    Only what the bench's numbers do not pin down: the seed measured one ball, one servo and
-    two sensors once, with a ruler or from a datasheet.
-    """
-
-    ball_mass_fraction: float = 0.05
-    """± fraction of the 110 g ball (its radius, hence K, is measured with a caliper: kept)."""
-    rolling_resistance: tuple[float, float] = (0.0002, 0.003)
-    """Rolling-resistance coefficient range (steel ball on aluminium edges; not measured)."""
-    backlash_deg: tuple[float, float] = (1.2, 2.2)
-    """Gear play range, ° (seed 1 measured 1.7° with a ruler)."""
-    deadband_us: tuple[float, float] = (6.0, 10.0)
-    """Dead band range, µs (datasheet 8 µs)."""
-    speed_fraction: float = 0.15
-    """± fraction of the 214 °/s no-load speed (supply voltage, wear)."""
-    droop_deg_per_m: tuple[float, float] = (3.0, 5.0)
-    """Droop range, °/m (seed 1's 4 °/m from a ruler at 320 mm)."""
-    sensors: bool = True
-    """Draw the sensors' gains, offsets and periods within the datasheet's spread (the BB01's
-    track: gain and offset within ``TrackSensorParams``' spreads)."""
-    recalibrate_sensors: bool = True
-    """Seed 1's bench: True, a randomised bench is *recalibrated*: its firmware's ``voltLevel``
-    table is the drawn units' own codes at the ``rangeLevel`` distances (seed 1's procedure,
-    :func:`~ballbeam_env.sensors.calibrated_range_lut`), so only the table's own error
-    (piecewise-linear zones, code steps) remains, as on the nominal bench. False: the firmware
-    keeps seed 1's table for any units (a *miscalibrated* bench: with noise-free codes the
-    fused position errs by up to ~50 mm within ±225 mm, against ≤ 5 mm recalibrated and
-    2.5 mm on the nominal bench). Reported as ``info["randomization"]["recalibrate_sensors"]``.
-    """
-    srv02_efficiency_fraction: float = 0.10
-    """BB01: ± fraction of the SRV02 motor's efficiency η_m, i.e. of its torque per volt (the
-    unit-to-unit spread of a DC motor; Quanser's 0.69 is a nominal value)."""
-    srv02_damping: tuple[float, float] = (0.010, 0.020)
-    """BB01: range of the SRV02's viscous damping B_eq, N·m·s/rad (Quanser's nominal 0.015;
-    bearings and gear mesh vary). The position loop keeps its nominal tuning."""
-
-
 class BallBeamEnv(MujocoEnv, utils.EzPickle):
     r"""The UFPA ball & beam bench: keep a steel ball on a reference with a hobby servo.
 
     ## Description
 
-    A 30 mm steel ball rolls on the two edges of a 600 mm aluminium U-channel hinged at its
-    centre (seed 1, UFPA 2021). A GS-5515MG servo tilts the beam within a ±20° stop; two Sharp
-    GP2Y0A21YK0F IR sensors at the ends measure the ball, read by an Arduino's ADC. The task is
-    to make the ball follow a reference ``x_ref(t)``. Physics runs at 1 ms; the agent acts once
+    A 30 mm steel ball rolls on the two edges of a 600 mm aluminium U-channel hinged at its centre
+    (the UFPA bench of Côrte Real (2021)). A GS-5515MG servo tilts the beam within a ±20° stop; two
+    Sharp GP2Y0A21YK0F IR sensors at the ends measure the ball, read by an Arduino's ADC. The task
+    is to make the ball follow a reference ``x_ref(t)``. Physics runs at 1 ms; the agent acts once
     per 20 ms PWM frame, like the bench's firmware. The servo's flaws (frame hold, 0.5 µs pulse
-    resolution, 8 µs dead band, 214 °/s slew, ±1.7° gear backlash, 4 °/m droop) and the
-    sensors' flaws (39.4/37.5 ms sample-and-hold, one period of latency, LED spikes, 19.5 mV
-    steps, cross-talk, fold-back below 65 mm) are all simulated; ``servo="ideal"`` and
-    ``sensor="ideal"`` remove them.
+    resolution, 8 µs dead band, 214 °/s slew, ±1.7° gear backlash, 4 °/m droop) and the sensors'
+    flaws (39.4/37.5 ms sample-and-hold, one period of latency, LED spikes, 19.5 mV steps,
+    cross-talk, fold-back below 65 mm) are all simulated; ``servo="ideal"`` and ``sensor="ideal"``
+    remove them.
 
-    ``BallBeamQuanser-v0`` (``preset="quanser"``) is seed 2's Quanser BB01: a 25.4 mm steel
-    ball on the two-rod track of a 425.5 mm beam pivoted at its −x end, lifted at the +x end by
-    a link from the arm (d = 25.4 mm) of an SRV02 servo — a closed kinematic chain, so the beam
-    angle α follows the servo angle θ through the linkage (≈ (d/L) θ, ±2.8° at ±56°). The
-    SRV02 (``servo="srv02"``) is a DC motor under a PD position loop, its ±10 V drive the speed
-    and torque limit; the track (``sensor="track"``) is a potentiometer read by a 12-bit ADC,
-    with the SRV02's 4096-count encoder beside it. It samples and acts at 500 Hz like a QuaRC
-    controller, with no sampling-to-command delay (physics at 2 ms, one step per action).
+    ``BallBeamQuanser-v0`` (``preset="quanser"``) is the Quanser BB01 of Nascimento (2021): a 25.4
+    mm steel ball on the two-rod track of a 425.5 mm beam pivoted at its −x end, lifted at the +x
+    end by a link from the arm (d = 25.4 mm) of an SRV02 servo — a closed kinematic chain, so the
+    beam angle α follows the servo angle θ through the linkage (≈ (d/L) θ, ±2.8° at ±56°). The SRV02
+    (``servo="srv02"``) is a DC motor under a PD position loop, its ±10 V drive the speed and torque
+    limit; the track (``sensor="track"``) is a potentiometer read by a 12-bit ADC, with the SRV02's
+    4096-count encoder beside it. It samples and acts at 500 Hz like a QuaRC controller, with no
+    sampling-to-command delay (physics at 2 ms, one step per action).
 
     ## Action Space
 
@@ -206,8 +128,8 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
     ``check_env`` shape warning (a non-image 2-D Box); flatten it for MLP policies.
 
     ``obs_mode="state"``: ``Box(float32, (5,))``, the true ``(x [m], ẋ [m/s], θ [rad],
-    θ̇ [rad/s], x_ref [m])`` now, with no delay: for seed 2's state feedback and debugging
-    (θ is the beam angle: seed 2's α on the BB01).
+    θ̇ [rad/s], x_ref [m])`` now, with no delay: for the state feedback of Nascimento (2021)
+    and debugging (θ is the beam angle: Nascimento's α on the BB01).
 
     ``BallBeamQuanser-v0``, ``obs_mode="sensor"`` (default), ``Box(float32, (4,))`` — what the
     DAQ holds when the controller runs, sampled at the end of the step just simulated (the
@@ -228,14 +150,18 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
 
     ## Rewards
 
-    ``reward = tracking + tilt + smooth`` ∈ [0, 1] per step (dm_control style), parts in
-    ``info`` (``reward_tracking``, ``reward_tilt``, ``reward_smooth``):
+    ``reward = tracking + tilt + smooth`` per step (dm_control style), each part in ``info``:
 
-    - tracking: ``0.8 · tolerance(|x − x_ref|)``, 1 within 5 mm, 0.1 at 105 mm off;
-    - tilt: ``0.1 · (1 − a²)``, a small cost for tilting;
-    - smooth: ``0.1 · (1 − (Δa/2)²)``, a small cost for changing the command.
+    | Part       | ``info`` key      | Formula                          | Range      | Unit |
+    |------------|-------------------|----------------------------------|------------|------|
+    | tracking   | `reward_tracking` | 0.8 · tolerance(x − x_ref)       | 0 – 0.8    | —    |
+    | tilt       | `reward_tilt`     | 0.1 · (1 − a²)                   | 0 – 0.1    | —    |
+    | smooth     | `reward_smooth`   | 0.1 · (1 − (Δa/2)²)              | 0 – 0.1    | —    |
+    | total      | (the reward)      | sum of the three                 | 0 – 1      | —    |
 
-    See :class:`RewardWeights`.
+    ``tolerance`` is 1 within 5 mm of x_ref (x, x_ref in m) and falls to 0.1 at 105 mm off; a
+    is the action in [−1, 1] and Δa its change since the previous step. A 1500-step episode
+    scores at most 1500 (a 15000-step BB01 episode 15000). The weights: :class:`RewardWeights`.
 
     ## Starting State
 
@@ -279,18 +205,20 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
     | `randomization`     | `None`           | a `Randomization` (ranges for `randomize=True`) |
     | `preset`            | `"ufpa"`         | `"ufpa"` or `"quanser"` (`params.PRESETS`)      |
 
-    References default to the seed-1 bench's amplitudes scaled to the preset's sensed travel
+    References default to the UFPA bench's amplitudes scaled to the preset's sensed travel
     (BB01: × 0.18/0.225 = 0.8, e.g. ``random_steps`` within ±0.14 m, ``sine`` 0.16 m).
 
     ## Version History
 
-    - v0: initial release (seed 1 bench, GS-5515MG servo, Sharp GP2Y0A21YK0F pair).
-    - ``BallBeamQuanser-v0``: seed 2's Quanser BB01 (SRV02 servo through the linkage, resistive
-      track, 500 Hz), the same class with ``preset="quanser"``.
-    - v0, 2026-12-15: with ``randomize=True`` a bench's firmware is recalibrated for its drawn
-      sensor units (``Randomization.recalibrate_sensors``, default True; False gives the
-      earlier miscalibrated benches). Nominal episodes are unchanged, bit for bit, as they are
-      by the compiled servo and sensor kernels of the same day.
+    A change of a registered environment's behaviour registers a new version (``-v1``, ...) and
+    keeps the old id registered with its old behaviour, as Gymnasium does.
+
+    - v0: the current behaviour. ``BallBeam-v0``: the UFPA bench of Côrte Real (2021) (GS-5515MG
+      servo, Sharp GP2Y0A21YK0F pair, the firmware's 20 ms frame); with ``randomize=True`` the
+      firmware is recalibrated for the drawn sensor units (``Randomization.recalibrate_sensors``,
+      default True; False keeps the listing's table). ``BallBeamQuanser-v0``: the Quanser BB01
+      of Nascimento (2021) (SRV02 servo through the linkage, resistive track, 500 Hz), the same
+      class with ``preset="quanser"``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -337,15 +265,15 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
         # The bench's own servo and sensor are the defaults, "ideal" beside each.
         servo = bench.servo_model if servo is None else servo
         sensor = bench.sensor_model if sensor is None else sensor
-        _choice("servo", servo, (bench.servo_model, "ideal"))
-        _choice("sensor", sensor, (bench.sensor_model, "ideal"))
-        _choice("obs_mode", obs_mode, OBS_MODES)
-        _choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
+        choice("servo", servo, (bench.servo_model, "ideal"))
+        choice("sensor", sensor, (bench.sensor_model, "ideal"))
+        choice("obs_mode", obs_mode, OBS_MODES)
+        if render_mode is not None:  # choice() matches strings only against strings
+            choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
         if not isinstance(randomize, (bool, np.bool_)):
             raise ValueError(f"randomize={randomize!r} must be True or False")
-        for name, value in (("width", width), ("height", height)):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name}={value!r} must be a positive integer (pixels)")
+        positive_int("width", width, "(pixels)")
+        positive_int("height", height, "(pixels)")
         servo_cls, servo_params_cls = _SERVO_MODELS[bench.servo_model]
         sensor_cls, sensor_params_cls = _SENSOR_MODELS[bench.sensor_model]
         _typed("servo_params", servo_params, servo_params_cls)
@@ -366,7 +294,7 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
                 f"0..{bench.sensed_travel} (the sensed travel)"
             )
         cameras = [self.physics.model.camera(i).name for i in range(self.physics.model.ncam)]
-        _choice("camera_name", camera_name, tuple(cameras))
+        choice("camera_name", camera_name, tuple(cameras))
 
         self.servo_kind, self.sensor_kind, self.obs_mode = servo, sensor, obs_mode
         reference_kwargs = _scaled_reference_kwargs(reference, reference_kwargs, bench)
@@ -383,11 +311,11 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
         self.nominal_ball_mass = float(self.physics.model.body("ball").mass[0])
         self.nominal_ball_inertia = self.physics.model.body("ball").inertia.copy()
         self.rolling_resistance = bench.rolling_resistance
-        # The action's full scale: ±20° on seed 1's bench, the SRV02's ±56° on the BB01.
+        # The action's full scale: ±20° on the UFPA bench, the SRV02's ±56° on the BB01.
         self.command_limit = bench.command_limit
         self._ball_body = self.physics.model.body("ball").id
         self._marker_site = self.physics.model.site("reference_marker").id
-        # Seed 1's firmware samples at the start of a frame for the next frame's pulse (1);
+        # The UFPA firmware samples at the start of a frame for the next frame's pulse (1);
         # the BB01's QuaRC loop samples and writes at the same instant (0).
         if bench.sensing_delay_frames not in (0, 1):
             raise ValueError(f"sensing_delay_frames={bench.sensing_delay_frames}: allowed 0, 1")
@@ -464,7 +392,13 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
         randomize_sensors = self.randomize and self.randomization.sensors
         self.sensors.reset(seed=int(rng.integers(2**63)), randomize=randomize_sensors)
         if randomize_sensors:
-            self._randomization_info.update(self._sensor_unit_info())
+            self._randomization_info.update(
+                sensor_unit_info(
+                    self.sensors.unit_params,
+                    track=self._track,
+                    recalibrate=not self._track and self.sensors.recalibrate,
+                )
+            )
         self.reference.reset(np.random.default_rng(int(rng.integers(2**63))))
         self._last_action = 0.0
         self._theta_cmd = 0.0  # the servo starts the episode commanded level
@@ -499,7 +433,7 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
             value = min(max(value, -1.0), 1.0)
         theta_cmd = value * self.command_limit
         physics = self.physics
-        # Seed 1: the windows at the start of this frame; the BB01: the DAQ at its end.
+        # The UFPA bench: the windows at the start of this frame; the BB01: the DAQ at its end.
         obs_raw = self._sample() if self._sense_first else None
         self.servo.command_angle(theta_cmd)
         self._simulate_frame()
@@ -622,18 +556,7 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
 
     # --- reward --------------------------------------------------------------------------------
     def _get_rew(self, action: float, x: float) -> tuple[float, dict[str, float]]:
-        w = self.reward_weights
-        error = x - self._x_ref
-        tracking = w.tracking * tolerance(error, w.tracking_bound, w.tracking_margin)
-        tilt = w.tilt * (1.0 - action * action)
-        change = 0.5 * (action - self._last_action)
-        smooth = w.smooth * (1.0 - change * change)
-        reward = tracking + tilt + smooth
-        return reward, {
-            "reward_tracking": tracking,
-            "reward_tilt": tilt,
-            "reward_smooth": smooth,
-        }
+        return reward(self.reward_weights, x - self._x_ref, action, self._last_action)
 
     def _step_info(self, x: float | None = None) -> dict[str, Any]:
         physics = self.physics
@@ -646,7 +569,7 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
             "action_clipped": self._action_clipped,
         }
         if physics.linkage is not None:
-            info["servo_angle"] = physics.horn_angle()  # seed 2's θ; "theta" is the beam's α
+            info["servo_angle"] = physics.horn_angle()  # Nascimento's θ; "theta" is the beam's α
         info.update(getattr(self, "_last_readings", {}))
         if self.sensor_kind != "ideal" and not self._track:
             faults = self.sensors.faults
@@ -663,67 +586,23 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
         r = self.randomization
         if not self._track:  # the table the sensors' reset (after this) gives the firmware
             self.sensors.recalibrate = bool(r.recalibrate_sensors)
-        m = self.model
-        mass_factor = 1.0 + rng.uniform(-r.ball_mass_fraction, r.ball_mass_fraction)
-        m.body_mass[self._ball_body] = self.nominal_ball_mass * mass_factor
-        m.body_inertia[self._ball_body] = self.nominal_ball_inertia * mass_factor
-        self.rolling_resistance = float(rng.uniform(*r.rolling_resistance))
-        nominal = self.nominal_servo_params
-        if isinstance(nominal, SRV02Params):
-            return self._randomize_srv02(rng, nominal)
-        params = nominal.replace(
-            backlash_deg=float(rng.uniform(*r.backlash_deg)),
-            deadband_us=float(rng.uniform(*r.deadband_us)),
-            speed_deg_per_s=nominal.speed_deg_per_s
-            * (1.0 + rng.uniform(-r.speed_fraction, r.speed_fraction)),
-            droop_deg_per_m=float(rng.uniform(*r.droop_deg_per_m)),
+        self.rolling_resistance, params, info = draw_plant(
+            r,
+            rng,
+            self.model,
+            self._ball_body,
+            self.nominal_ball_mass,
+            self.nominal_ball_inertia,
+            self.nominal_servo_params,
         )
         self.servo.set_params(params)  # also recomputes the model's derived constants
-        info = {
-            "ball_mass": float(m.body_mass[self._ball_body]),
-            "rolling_resistance": self.rolling_resistance,
-            "backlash_deg": params.backlash_deg,
-            "deadband_us": params.deadband_us,
-            "speed_deg_per_s": params.speed_deg_per_s,
-            "droop_deg_per_m": params.droop_deg_per_m,
-        }
         return info
-
-    def _randomize_srv02(self, rng: np.random.Generator, nominal: SRV02Params) -> dict[str, float]:
-        # The motor differs from the datasheet; the lab's loop keeps its nominal tuning.
-        r = self.randomization
-        spread = r.srv02_efficiency_fraction
-        params = nominal.with_gains().replace(
-            motor_efficiency=nominal.motor_efficiency * (1.0 + rng.uniform(-spread, spread)),
-            equivalent_damping=float(rng.uniform(*r.srv02_damping)),
-        )
-        self.servo.set_params(params)  # also recomputes the model's derived constants
-        return {
-            "ball_mass": float(self.model.body_mass[self._ball_body]),
-            "rolling_resistance": self.rolling_resistance,
-            "motor_efficiency": params.motor_efficiency,
-            "equivalent_damping": params.equivalent_damping,
-        }
-
-    def _sensor_unit_info(self) -> dict[str, float]:
-        unit = self.sensors.unit_params
-        if self._track:
-            return {"track_gain": unit.gain, "track_offset_v": unit.offset_v}
-        return {
-            "sensor_gain_left": unit.gain_left,
-            "sensor_gain_right": unit.gain_right,
-            "sensor_offset_left_v": unit.offset_left_v,
-            "sensor_offset_right_v": unit.offset_right_v,
-            "sensor_period_left_s": unit.period_left_s,
-            "sensor_period_right_s": unit.period_right_s,
-            "recalibrate_sensors": self.sensors.recalibrate,
-        }
 
     # --- faults -------------------------------------------------------------------------------
     def inject_sensor_fault(
         self, sensor: str, kind: str | None, distance_mm: float | None = None
     ) -> None:
-        """Make one of seed 1's sensor pathologies happen now (until the next reset).
+        """Make one of the UFPA bench's sensor pathologies happen now (until the next reset).
 
         Parameters
         ----------
@@ -741,7 +620,7 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
         ValueError
             For an unknown sensor or kind, or with ``sensor="ideal"`` (no sensors to fault).
         """
-        _choice("sensor", sensor, ("left", "right"))
+        choice("sensor", sensor, ("left", "right"))
         if self._track:
             raise ValueError("inject_sensor_fault: the BB01's track sensor has no modelled faults")
         if self.sensor_kind == "ideal":
@@ -759,7 +638,7 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
 def _scaled_reference_kwargs(
     reference: object, reference_kwargs: dict | None, bench: object
 ) -> dict | None:
-    """The named references' default amplitudes are the seed-1 bench's: scale them to this
+    """The named references' default amplitudes are the UFPA bench's: scale them to this
     bench's sensed travel (the BB01's 0.18 m: × 0.8) unless the caller gave an amplitude."""
     scale = bench.sensed_travel / bench_params("ufpa").sensed_travel
     if scale == 1.0 or not isinstance(reference, str) or reference not in REFERENCE_NAMES:
@@ -769,13 +648,6 @@ def _scaled_reference_kwargs(
     if default is not None and "amplitude" not in kwargs:
         kwargs["amplitude"] = float(default) * scale
     return kwargs
-
-
-def _choice(name: str, value: object, allowed: tuple) -> None:
-    if value not in allowed:
-        raise ValueError(
-            f"{name}={value!r} is not valid; allowed values: {', '.join(map(repr, allowed))}"
-        )
 
 
 def _typed(name: str, value: object, cls: type) -> None:
