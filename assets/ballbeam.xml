@@ -1,5 +1,5 @@
 <!--
-  The seed-1 ball & beam bench (UFPA 2021): the plant alone. scene.xml adds floor, light and
+  The UFPA ball & beam bench of Côrte Real (2021): the plant alone. scene.xml adds floor, light and
   camera. Every number here is one of ballbeam_env.params.BenchParams (tests/test_model.py checks
   the compiled model against it); where each number comes from is in assets/README.md.
 
@@ -67,8 +67,8 @@
     <material name="sensor_case" rgba="0.12 0.12 0.14 1" reflectance="0"/>
     <material name="sensor_lens" rgba="0.25 0.05 0.05 1" reflectance="0"/>
     <material name="marker" rgba="0.95 0.15 0.15 1" reflectance="0"/>
-    <!-- One chassis plate (seed 1 §2.2.1): isosceles triangle, base and height 250 mm, 3/16".
-         Vertices relative to the hinge axis, which sits 200 mm above the table. -->
+    <!-- One chassis plate (Côrte Real (2021) §2.2.1): isosceles triangle, base and height 250 mm,
+         3/16". Vertices relative to the hinge axis, which sits 200 mm above the table. -->
     <mesh name="chassis_plate"
           vertex="-0.125 -0.0024 -0.200  0.125 -0.0024 -0.200  0 -0.0024 0.030
                   -0.125  0.0024 -0.200  0.125  0.0024 -0.200  0  0.0024 0.030"/>
@@ -90,7 +90,8 @@
             pos="0 -0.0300 0" zaxis="0 1 0" material="steel"/>
 
       <body name="beam">
-        <!-- The +-20 deg mechanical stop (seed 1 §2, §4.2.1): the beam meets the chassis. -->
+        <!-- The +-20 deg mechanical stop (Côrte Real (2021) §2, §4.2.1): the beam meets the
+             chassis. -->
         <joint name="beam_hinge" type="hinge" axis="0 1 0" range="-0.3490658503988659 0.3490658503988659"/>
         <site name="beam_frame" pos="0 0 0"/>
 
@@ -103,10 +104,10 @@
         <geom name="channel_flange_right" class="aluminium" type="box" size="0.3000 0.0005 0.0115"
               pos="0 0.00725 0.0275"/>
 
-        <!-- Contact rails: the ball touches the channel's two edges W = 11 mm apart (seed 1
-             §3.1.4, Fig. 25). Rail axes at y = +-W/2 (R + r_rail)/R = +-5.6833 mm, z = 38.5 mm,
-             so the contact points are exactly W apart; the drawn flanges (nominal profile)
-             stand 14.5 mm apart. Rails end at the sensor faces. -->
+        <!-- Contact rails: the ball touches the channel's two edges W = 11 mm apart (Côrte Real
+             (2021) §3.1.4, Fig. 25). Rail axes at y = +-W/2 (R + r_rail)/R = +-5.6833 mm,
+             z = 38.5 mm, so the contact points are exactly W apart; the drawn flanges (nominal
+             profile) stand 14.5 mm apart. Rails end at the sensor faces. -->
         <geom name="rail_left" class="rail" fromto="-0.3050 -0.0056833333 0.0385 0.3050 -0.0056833333 0.0385"/>
         <geom name="rail_right" class="rail" fromto="-0.3050 0.0056833333 0.0385 0.3050 0.0056833333 0.0385"/>
 
@@ -145,9 +146,9 @@
               pos="0 0 0.0400" group="1" material="marker"/>
 
         <body name="horn">
-          <!-- The servo's output gear, coupled to the beam through the gearbox play (seed 1
-               §2.3.1.2.3: +-1.7 deg at the beam). Its inertia stands for the servo's output
-               stage; the servo model adds the motor's reflected rotor inertia. -->
+          <!-- The servo's output gear, coupled to the beam through the gearbox play
+               (Côrte Real (2021) §2.3.1.2.3: +-1.7 deg at the beam). Its inertia stands for the
+               servo's output stage; the servo model adds the motor's reflected rotor inertia. -->
           <joint name="gear_play" type="hinge" axis="0 1 0" range="-0.0296705973 0.0296705973"/>
           <geom name="servo_horn" type="cylinder" size="0.0120 0.0015" pos="0 -0.0450 0"
                 zaxis="0 1 0" mass="0.005" material="servo_case"/>
@@ -156,7 +157,7 @@
     </body>
 
     <body name="ball" pos="0 0 0.2529204619" childclass="ballbeam">
-      <!-- Solid steel ball, Ø 30 mm, 110 g (seed 1 §2.2.4, §2.3.1.2.4). -->
+      <!-- Solid steel ball, Ø 30 mm, 110 g (Côrte Real (2021) §2.2.4, §2.3.1.2.4). -->
       <freejoint name="ball_free"/>
       <geom name="ball" class="ball" size="0.015" mass="0.110"/>
       <site name="ball_center" pos="0 0 0"/>

@@ -1,5 +1,5 @@
 <!--
-  Seed 2's bench: the Quanser BB01 ball & beam on an SRV02 servo, the plant alone.
+  The bench of Nascimento (2021): the Quanser BB01 ball & beam on an SRV02 servo, the plant alone.
   quanser_scene.xml adds the table, light and cameras. Every number here is one of
   ballbeam_env.params.BenchParams("quanser") or ballbeam_env.srv02.SRV02Params
   (tests/test_quanser.py checks the compiled model against them); where each comes from is in
@@ -10,12 +10,13 @@
   beam) is measured from the middle; the pivot is at x = -L/2 (the hinge's pos). A positive
   beam angle lowers the +x (lifted) end, so the ball accelerates toward +x.
 
-  Closed kinematic chain (seed 2 Fig. 10): base (world) -> beam (hinge "beam_hinge" at the
-  -x end); base -> servo_gear (hinge "servo_shaft", the SRV02's load shaft, theta) -> link
+  Closed kinematic chain (Nascimento (2021) Fig. 10): base (world) -> beam (hinge "beam_hinge" at
+  the -x end); base -> servo_gear (hinge "servo_shaft", the SRV02's load shaft, theta) -> link
   (hinge "link_joint", the coupling link). The equality "linkage" (connect) joins the link's
   top to the beam's +x end, so alpha follows theta through the linkage, not through
   alpha = (d/L) theta. With the beam level the arm (lever arm d) is horizontal and the link
-  vertical; theta > 0 turns the arm down and lowers the +x end (SPEC.md's sign for every bench).
+  vertical; theta > 0 turns the arm down and lowers the +x end (the project's sign for every
+  bench, docs/interface.md).
 -->
 <mujoco model="ballbeam_quanser_bb01">
   <compiler angle="radian" autolimits="true"/>
@@ -35,7 +36,7 @@
         <geom contype="0" conaffinity="0" group="2" density="0"/>
       </default>
       <!-- The two rails of the track (the steel rod and the wire-wound resistive strip): the
-           only geoms the ball rolls on. Same contact settings as seed 1's bench (README). -->
+           only geoms the ball rolls on. Same contact settings as the UFPA bench (README). -->
       <default class="bb01_rail">
         <geom type="capsule" size="0.003175" contype="0" conaffinity="1" group="3" density="0"
               condim="3" friction="0.6 0 0" solref="0.004 1" solimp="0.99 0.999 0.0001"
@@ -128,7 +129,8 @@
         <joint name="servo_shaft" type="hinge" axis="0 1 0" armature="0.0017727635"/>
         <geom name="load_gear" class="bb01_visual" type="cylinder" size="0.03175 0.003"
               pos="0 0.006 0" zaxis="0 1 0" material="bb01_steel"/>
-        <!-- The arm: the lever arm d from the shaft to the link's joint (seed 2 Eq. 4.8). -->
+        <!-- The arm: the lever arm d from the shaft to the link's joint (Nascimento
+             (2021), Eq. 4.8). -->
         <geom name="servo_arm" type="box" size="0.0127 0.002 0.004" pos="0.0127 0 0"
               mass="0.005" material="bb01_aluminium"/>
 
@@ -141,7 +143,7 @@
     </body>
 
     <body name="ball" pos="0 0 0.23374815328507798" childclass="bb01">
-      <!-- Steel ball, R = 12.7 mm, 64 g (seed 2 Table 1). -->
+      <!-- Steel ball, R = 12.7 mm, 64 g (Nascimento (2021) Table 1). -->
       <freejoint name="ball_free"/>
       <geom name="ball" class="bb01_ball" size="0.0127" mass="0.064"/>
       <site name="ball_center" pos="0 0 0"/>

@@ -1,5 +1,5 @@
 <!--
-  The scene around the seed-1 bench: table, light and a camera that frames the whole beam.
+  The scene around the UFPA bench: table, light and a camera that frames the whole beam.
   Offscreen settings are chosen for fast software rendering (OSMesa, docs/rendering.md): no
   shadows, no reflections, no multisampling, no textures (no skybox, a plain table), a coarse
   table grid and fewer sphere/cylinder slices; a flat backdrop box instead of the sky.

@@ -1,13 +1,13 @@
 """The closed kinematic chain that lifts a beam pivoted at one end (the Quanser BB01).
 
-Seed 2 (Fig. 10, Eq. 4.8) links the servo angle θ to the beam angle α by α = (d/L) θ. On the
-bench the relation is a four-bar linkage: the ground (pivot to servo shaft), the beam (pivot to
+Nascimento (2021) (Fig. 10, Eq. 4.8) links the servo angle θ to the beam angle α by α = (d/L) θ. On
+the bench the relation is a four-bar linkage: the ground (pivot to servo shaft), the beam (pivot to
 the link joint, length L), the coupling link (length ℓ) and the servo's arm (lever arm d). This
 module solves it exactly, in the beam's vertical plane:
 
 * the pivot P at the origin, x along the level beam toward its lifted end, z up;
 * the link joint on the beam E(α) = L (cos α, −sin α): α > 0 lowers the lifted (+x) end, the
-  project's sign (SPEC.md);
+  project's sign (docs/interface.md);
 * the servo shaft S = (L − d, −ℓ), below the level link joint by the link's length, the arm
   tip T(θ) = S + d (cos θ, −sin θ): θ > 0 turns the arm down, so it lowers the +x end too;
 * at θ = 0 the arm is horizontal and the link vertical, so E moves perpendicular to the beam
@@ -55,7 +55,7 @@ class FourBarLinkage:
 
     @property
     def first_order_gain(self) -> float:
-        """dα/dθ at level, = d/L (seed 2 Eq. 4.8)."""
+        """dα/dθ at level, = d/L (Nascimento (2021) Eq. 4.8)."""
         return self.lever_arm / self.beam_length
 
     def beam_angle(self, theta: float) -> float:

@@ -1,12 +1,13 @@
 """Response metrics shared by the design study and the benchmark.
 
 Step-response metrics (overshoot, settling, rise and peak time, steady-state error) follow the
-definitions seed 2 §5.2 quotes from Ogata (2010), Fig. 12:
+definitions Nascimento (2021) §5.2 quotes from Ogata (2010), Fig. 12:
 
 - *maximum overshoot* ``M_p``: the largest excursion of the response past its final value,
   as a fraction of the step;
 - *settling time* ``t_s``: the time after which the response enters a band around the final
-  value (seed 2: "normally 2 % to 5 %"; seed 1 §4.2.1 uses 2 %) and stays there.
+  value (Nascimento (2021): "normally 2 % to 5 %"; Côrte Real (2021) §4.2.1 uses 2 %) and stays
+  there.
 
 Settling is measured as the **last** time the signal is outside the band, not the first time it
 is inside, so a noisy signal that wanders back out later is charged for it. Every function takes
@@ -14,7 +15,8 @@ sampled arrays (any, possibly non-uniform, strictly increasing time grid) and is
 NumPy; nothing here simulates.
 
 Tracking metrics (:func:`iae`, :func:`rms_error`, :func:`control_effort`) score a whole run
-against its reference, as the benchmark needs for seed 1's square and sine tests (§5.2).
+against its reference, as the benchmark needs for the square and sine tests of Côrte Real (2021)
+(§5.2).
 :func:`reference_steps` cuts a piecewise-constant reference (a square wave, random set-points)
 into the steps that :func:`step_metrics` scores one by one; :func:`oscillation_amplitude` and
 :func:`sine_fit` measure a residual ripple and a tracked sine's amplitude and phase.
@@ -135,10 +137,11 @@ def step_metrics(
         from ``y0``.
     band : float, optional
         Half-width of the settling band as a fraction of the step, 0 < band < 1
-        (default 0.02, the 2 % criterion of seed 1 §4.2.1; seed 2 §5.2 says 2 % to 5 %).
+        (default 0.02, the 2 % criterion of Côrte Real (2021) §4.2.1; Nascimento (2021) §5.2 says 2
+        % to 5 %).
     t0 : float, optional
-        Time the step is applied, s (default 0). Seed 2's figures apply it at 1 s. All returned
-        times are measured from ``t0``.
+        Time the step is applied, s (default 0). The figures of Nascimento (2021) apply it at 1 s.
+        All returned times are measured from ``t0``.
     tail : float, optional
         Fraction of the record after ``t0`` averaged for the steady-state error, 0 < tail ≤ 1.
 
@@ -159,7 +162,7 @@ def step_metrics(
     Notes
     -----
     For an underdamped second-order system ωn²/(s² + 2ξωn s + ωn²) these give
-    M_p = exp(−ξπ/√(1 − ξ²)) and t_p = π/(ωn√(1 − ξ²)) (seed 1 Eqs. 19–20);
+    M_p = exp(−ξπ/√(1 − ξ²)) and t_p = π/(ωn√(1 − ξ²)) (Côrte Real (2021) Eqs. 19–20);
     ``tests/test_metrics.py`` checks them against the analytic solution.
 
     Examples
@@ -323,7 +326,7 @@ def reference_steps(
     A step starts at every sample whose reference differs from the previous sample's; the
     first sample is a step too when ``y_initial`` (e.g. where the output starts) is given and
     differs from it. Each step runs until the next change. A square wave of period P is so cut
-    into its half-periods (seed 1's square test: four steps in two periods).
+    into its half-periods (the square test of Côrte Real (2021): four steps in two periods).
 
     Parameters
     ----------

@@ -1,8 +1,8 @@
-"""The bench's physical numbers: one typed source of truth, each field with its seed section.
+"""The bench's physical numbers: one typed source of truth, each field with its source's section.
 
-Seed 1 is the UFPA 2021 bench (``../shared/seeds/000_*.txt``); seed 2 the UFGD 2021 study with
-Quanser BB01 numbers (``002_*.txt``). SI units throughout; a field keeps the bench's own unit only
-where its name carries the suffix (``_deg``, ``_mm``).
+Côrte Real (2021) describes the UFPA bench; Nascimento (2021) is the UFGD study with the Quanser
+BB01's numbers (References in README.md). SI units throughout; a field keeps the bench's own unit
+only where its name carries the suffix (``_deg``, ``_mm``).
 
 The MJCF files in ``assets/`` carry the same numbers; ``tests/test_model.py`` checks the compiled
 model against these dataclasses, so neither can drift from the other.
@@ -28,7 +28,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class BallParams:
-    """The ball (seed 1 §2.2.4, §2.3.1.2.4, §3.1.2)."""
+    """The ball (Côrte Real (2021) §2.2.4, §2.3.1.2.4, §3.1.2)."""
 
     radius: float = 15e-3
     """R, m: Ø 30 mm solid steel ball (§2.2.4; §3.1.4 measured R = 15 mm with a caliper)."""
@@ -51,7 +51,7 @@ class BallParams:
 
 @dataclass(frozen=True)
 class BeamParams:
-    """The aluminium U-channel and what rides on it (seed 1 §2.2.4, Table 1)."""
+    """The aluminium U-channel and what rides on it (Côrte Real (2021) §2.2.4, Table 1)."""
 
     length: float = 0.600
     """m: 600 mm channel (Table 1 item 25, §2.2.4)."""
@@ -62,10 +62,10 @@ class BeamParams:
     wall: float = 1e-3
     """m: wall thickness (Table 1 item 25)."""
     density: float = 2700.0
-    """kg/m³: aluminium (handbook value; the seed gives no mass)."""
+    """kg/m³: aluminium (handbook value; the source gives no mass)."""
     pivot_below_web: float = 15e-3
     """m: height of the web's underside above the hinge axis (the centre bracket, angle
-    3 × 20 × 25 × 50 mm, Table 1 item 20; not dimensioned in the seed: estimated, low trust)."""
+    3 × 20 × 25 × 50 mm, Table 1 item 20; not dimensioned in the source: estimated, low trust)."""
     rail_radius: float = 0.5e-3
     """m: radius of the two contact rails (half the 1 mm wall: the flange tips' rounding).
     Only the contact spacing W matters to the rolling; this sets where the rails sit."""
@@ -98,14 +98,14 @@ class BeamParams:
 class TrackBeamParams:
     """A beam pivoted at one end carrying a two-rod track: the Quanser BB01.
 
-    Seed 2 gives only L (Table 1 / script); the rest is the BB01's public documentation or an
-    estimate, as each field says (``docs/quanser.md``, "The preset's numbers").
+    Nascimento (2021) gives only L (Table 1 / script); the rest is the BB01's public documentation
+    or an estimate, as each field says (``docs/quanser.md``, "The preset's numbers").
     """
 
     length: float = 0.4255
-    """L, m: pivot to the link joint (seed 2's script ``L=0.4255``; BB01 user manual "beam
-    length 42.55 cm", Quanser's ``config_bb.m`` 16.75 in). Seed 2's Table 1 prints 0.4225, a
-    transposition of the same digits."""
+    """L, m: pivot to the link joint (the script of Nascimento (2021), ``L=0.4255``; BB01 user
+    manual "beam length 42.55 cm", Quanser's ``config_bb.m`` 16.75 in). Table 1 of Nascimento (2021)
+    prints 0.4225, a transposition of the same digits."""
     mass: float = 0.30
     """kg: the moving beam (aluminium frame, steel rod, resistive strip, end blocks). Not
     published; the BB01 module weighs 0.65 kg with its support arm, link and base: estimated,
@@ -116,7 +116,8 @@ class TrackBeamParams:
     rail_spacing: float = 15.875e-3
     """m: the rails' centre-to-centre spacing (5/8 inch), so that the ball's contact points lie
     R·s/(R + r_rail) = 12.7 mm apart. Not published: estimated from photographs, low trust.
-    It rules the ball's acceleration (the effective rolling radius), not seed 2's model."""
+    It rules the ball's acceleration (the effective rolling radius), not the model of Nascimento
+    (2021)."""
     rail_axis_height: float = 0.020
     """m: the rails' axes above the pivot axis (the pivot bolt sits in the frame below the
     track). Estimated; only the picture and the ball's height depend on it."""
@@ -127,19 +128,20 @@ class TrackBeamParams:
 
 @dataclass(frozen=True)
 class LinkageParams:
-    """The servo arm and coupling link that lift the BB01's free end (seed 2 Fig. 10, Eq. 4.8).
+    """The servo arm and coupling link that lift the BB01's free end (Nascimento (2021) Fig. 10, Eq.
+    4.8).
 
     The beam's length L is :attr:`TrackBeamParams.length`; the chain's kinematics are
     :class:`ballbeam_env.linkage.FourBarLinkage`.
     """
 
     lever_arm: float = 0.0254
-    """d, m: servo shaft to the link's joint on the arm (seed 2 Table 1 and script
+    """d, m: servo shaft to the link's joint on the arm (Nascimento (2021) Table 1 and script
     ``d=0.0254``; BB01 manual r_arm = 1 in)."""
     link_length: float = 0.12
     """ℓ, m: the coupling link, vertical with the beam level and the arm horizontal. Not in
-    seed 2; estimated from the BB01's drawings (the manual's "lever arm length"), low trust. It
-    only enters α(θ) at second order."""
+    Nascimento (2021); estimated from the BB01's drawings (the manual's "lever arm length"), low
+    trust. It only enters α(θ) at second order."""
     servo_travel_deg: float = 56.0
     """±°: the servo angles the BB01 is driven within (Quanser ``config_bb.m``: THETA_MIN/MAX
     = ∓56°; the encoder is zeroed at the −56° rest). Sets the action's full scale."""
@@ -160,12 +162,12 @@ class BenchParams:
     model_file: str = "scene.xml"
     """Scene file in the packaged ``assets/`` (it includes the plant file)."""
     gravity: float = 9.8
-    """g, m/s²: seed 1 §3.1.4 takes 9.8 (K = 6.70 follows from it)."""
+    """g, m/s²: Côrte Real (2021) §3.1.4 takes 9.8 (K = 6.70 follows from it)."""
     ball: BallParams = field(default_factory=BallParams)
     beam: BeamParams | TrackBeamParams = field(default_factory=BeamParams)
     linkage: LinkageParams | None = None
     """The servo arm and link that lift a beam pivoted at one end (the BB01); None when the
-    servo shaft drives the beam directly at its centre (seed 1)."""
+    servo shaft drives the beam directly at its centre (as Côrte Real (2021) describes it)."""
     tilt_limit_deg: float = 20.0
     """Mechanical stop of the beam, ± degrees (§2 'giro de 20°', §4.2.1 Fig. 30). On a linkage
     bench: the tilt the linkage reaches both ways at the servo's travel (derived)."""
@@ -175,26 +177,26 @@ class BenchParams:
     sensors (the BB01, whose track is its sensor)."""
     end_face_x: float | None = None
     """m: faces at ±this stop the ball's surface; None: the sensor faces are the end stops
-    (seed 1: the Sharp bodies)."""
+    (Côrte Real (2021): the Sharp bodies)."""
     sensed_travel: float = 0.225
     """m: the ball's controlled travel, |x| ≤ 225 mm, the central 450 mm (§4.2.1)."""
     reset_range: float = 0.15
     """m: half-range of the ball's random start position (two thirds of the sensed travel)."""
     rolling_resistance: float = 0.001
     """Rolling-resistance coefficient c_rr of the ball on the channel's edges (force c_rr m g
-    against the motion). Not measured in the seed: a hard steel ball on a metal track is of the
+    against the motion). Not measured in the source: a hard steel ball on a metal track is of the
     order of 0.0005–0.001 (handbook); low trust (randomised in 0.0002–0.003)."""
     pivot_height: float = 0.200
     """m: hinge axis above the table (chassis plates 250 mm tall, §2.2.1; estimated)."""
     timestep: float = 2e-3
-    """s: physics step; divides the 20 ms control period (SPEC.md conventions). 2 ms: 10 steps
-    per PWM frame, fine for the servo (its fastest mode, ≈ 170 rad/s, is 0.34 rad a step) and
+    """s: physics step; divides the 20 ms control period (docs/interface.md, conventions). 2 ms: 10
+    steps per PWM frame, fine for the servo (its fastest mode, ≈ 170 rad/s, is 0.34 rad a step) and
     for the contacts (2 ms time constant at 1 ms gives the same rolling within 3e-5); half
     the cost of 1 ms (see assets/README.md)."""
     control_period: float = 20e-3
     """T, s: the servo's PWM frame and the firmware's loop period (§4.2.5)."""
     sensing_delay_frames: int = 1
-    """Control periods from sampling the sensors to the command acting: 1 on seed 1's bench
+    """Control periods from sampling the sensors to the command acting: 1 on the UFPA bench
     (the firmware samples at the start of a frame and its pulse drives the next one, §4.3.1.1,
     double-buffered OCR1A); 0 where the controller reads and writes at the same instant."""
     servo_model: str = "gs5515mg"
@@ -247,8 +249,8 @@ class BenchParams:
     @property
     def pivot_offset_x(self) -> float:
         """m: the hinge axis's x in the beam's frame, whose origin is the middle of the beam
-        (x is measured from there, SPEC.md): 0 on seed 1's centre-hinged beam, −L/2 on a beam
-        pivoted at its −x end."""
+        (x is measured from there, docs/interface.md): 0 on the UFPA bench's centre-hinged beam,
+        −L/2 on a beam pivoted at its −x end."""
         return 0.0 if self.linkage is None else -0.5 * self.beam.length
 
     @property
@@ -259,8 +261,8 @@ class BenchParams:
         return 1.0 + 2.0 * R * R / (5.0 * r * r)
 
     @property
-    def K(self) -> float:  # noqa: N802 - the seed's symbol
-        """m/s²/rad: ẍ = K sin θ, K = g(20R² − 5W²)/(28R² − 5W²) (seed 1 Eqs. 7, 11)."""
+    def K(self) -> float:  # noqa: N802 - the source's symbol
+        """m/s²/rad: ẍ = K sin θ, K = g(20R² − 5W²)/(28R² − 5W²) (Côrte Real (2021) Eqs. 7, 11)."""
         r2 = self.ball.radius**2
         w2 = self.ball.contact_spacing**2
         return self.gravity * (20.0 * r2 - 5.0 * w2) / (28.0 * r2 - 5.0 * w2)
@@ -298,18 +300,19 @@ class BenchParams:
 
 
 def _quanser_bb01() -> BenchParams:
-    """Seed 2's Quanser BB01 (Table 1 and script; the BB01's public specifications).
+    """the Quanser BB01 of Nascimento (2021) (Table 1 and script; the BB01's public specifications).
 
     Where each number comes from and how far to trust it: ``docs/quanser.md``, "The preset's
     numbers". Derived numbers (the contact spacing, the tilt reach) are computed here from the
     geometry, never typed.
     """
     beam = TrackBeamParams()
-    radius = 0.0127  # R, m: seed 2 Table 1 / script "R= 0.0127"; BB01 ball Ø 1 in
+    radius = 0.0127  # R, m: Nascimento (2021) Table 1 / script "R= 0.0127"; BB01 ball Ø 1 in
     # The ball touches each rail on the line from its centre to the rail's axis, R from its
     # centre: the contact points are R·s/(R + r_rail) apart.
     contact = beam.rail_spacing * radius / (radius + beam.rail_radius)
-    ball = BallParams(radius=radius, mass=0.064, contact_spacing=contact)  # m: seed 2 "m=0.064"
+    # m: Nascimento (2021), "m=0.064"
+    ball = BallParams(radius=radius, mass=0.064, contact_spacing=contact)
     linkage = LinkageParams()
     four_bar = FourBarLinkage(beam.length, linkage.lever_arm, linkage.link_length)
     travel = math.radians(linkage.servo_travel_deg)
@@ -317,7 +320,7 @@ def _quanser_bb01() -> BenchParams:
     return BenchParams(
         name="quanser",
         model_file="quanser_scene.xml",
-        gravity=9.81,  # seed 2 Table 1 / script "g=9.81"
+        gravity=9.81,  # Nascimento (2021) Table 1 / script "g=9.81"
         ball=ball,
         beam=beam,
         linkage=linkage,
@@ -328,7 +331,7 @@ def _quanser_bb01() -> BenchParams:
         # stops (0.187 m), before the ball strikes an end block. A task choice, not a spec.
         sensed_travel=0.18,
         reset_range=0.12,
-        rolling_resistance=0.001,  # steel ball on a steel rod and a wire winding: as seed 1's
+        rolling_resistance=0.001,  # steel ball on a steel rod and a wire winding: as the UFPA bench
         pivot_height=0.200,  # m: the pivot above the table (visual; BB01 support arm, estimated)
         timestep=2e-3,
         # QuaRC runs Quanser's SRV02 labs at 500 Hz–1 kHz; 2 ms, one physics step per sample.
@@ -341,7 +344,7 @@ def _quanser_bb01() -> BenchParams:
 
 
 PRESETS: dict[str, BenchParams] = {"ufpa": BenchParams(), "quanser": _quanser_bb01()}
-"""Known benches: ``"ufpa"`` (seed 1's bench) and ``"quanser"`` (seed 2's BB01)."""
+"""Known benches: ``"ufpa"`` (the UFPA bench) and ``"quanser"`` (the BB01 of Nascimento (2021))."""
 
 
 def bench_params(preset: str = "ufpa") -> BenchParams:

@@ -5,15 +5,15 @@ hard-coded index. It knows nothing of rewards, observations or episodes (that is
 ``ballbeam_env.env``) and nothing of the servo's flaws (``ballbeam_env.servo``): with no servo
 attached the beam is held kinematically by :meth:`BallBeamPhysics.set_beam_angle`.
 
-Conventions (SPEC.md): ``x`` is the ball's position along the beam in metres, 0 at the middle,
-+ toward the right sensor; ``θ`` is the beam angle in radians, + lowers the +x end, so that
+Conventions (docs/interface.md): ``x`` is the ball's position along the beam in metres, 0 at the
+middle, + toward the right sensor; ``θ`` is the beam angle in radians, + lowers the +x end, so that
 ẍ ≈ +K sin θ.
 
 What differs between benches comes from the preset and the MJCF, never from code paths named
 after a bench: the beam's frame has its origin at the middle of the beam and the hinge sits at
-the ``beam_hinge`` joint's ``pos`` in it (the centre on seed 1's bench, the −x end on the
-BB01); the servo output shaft is the tendon ``horn`` (seed 1: beam hinge + gear play; BB01: the
-SRV02's load shaft); a bench whose servo lifts the beam through a linkage
+the ``beam_hinge`` joint's ``pos`` in it (the centre on the UFPA bench, the −x end on the
+BB01); the servo output shaft is the tendon ``horn`` (the UFPA bench: beam hinge + gear play; BB01:
+the SRV02's load shaft); a bench whose servo lifts the beam through a linkage
 (``BenchParams.linkage``) poses the chain with :class:`ballbeam_env.linkage.FourBarLinkage`.
 """
 
@@ -72,8 +72,8 @@ class BallBeamPhysics:
     Parameters
     ----------
     preset : str, default "ufpa"
-        Which bench: ``"ufpa"`` is seed 1's, ``"quanser"`` seed 2's BB01. See
-        :data:`ballbeam_env.params.PRESETS`.
+        Which bench: ``"ufpa"`` is the UFPA bench of Côrte Real (2021), ``"quanser"`` the BB01 of
+        Nascimento (2021). See :data:`ballbeam_env.params.PRESETS`.
     params : BenchParams, optional
         Explicit bench numbers (overrides ``preset``).
 
@@ -103,7 +103,7 @@ class BallBeamPhysics:
         self._level_key = m.key("level").id
         self._beam_body = m.body("beam").id
         self._ball_body = m.body("ball").id
-        # Seed 1's servo drives the beam through a gear play; the BB01 has none.
+        # The UFPA bench's servo drives the beam through a gear play; the BB01 has none.
         self._has_play = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "gear_play") >= 0
         if self._has_play:
             self._play_qpos = m.jnt_qposadr[m.joint("gear_play").id]
@@ -123,7 +123,7 @@ class BallBeamPhysics:
             self._link_qpos = m.jnt_qposadr[m.joint("link_joint").id]
             self._link_dof = m.jnt_dofadr[m.joint("link_joint").id]
         # The hinge in the beam's frame (origin: the middle of the beam, so x is measured from
-        # there): seed 1 (0, 0, 0); the BB01 (−L/2, 0, 0).
+        # there): the UFPA bench (0, 0, 0); the BB01 (−L/2, 0, 0).
         self._jx, jy, self._jz = (float(v) for v in m.jnt_pos[hinge])
         self.reset()
         # The hinge axis in world coordinates (fixed: the beam's parent is static).
@@ -187,7 +187,7 @@ class BallBeamPhysics:
         """The servo output shaft's angle, rad, same sign as θ (+ lowers the +x end).
 
         The tendon ``horn`` from qpos (its ``ten_length`` lags a step behind ``mj_step``):
-        seed 1 beam angle + gear play; the BB01 the SRV02's load-shaft angle.
+        on the UFPA bench the beam angle + gear play; the BB01 the SRV02's load-shaft angle.
         """
         q = self._qpos
         angle = 0.0
@@ -221,7 +221,7 @@ class BallBeamPhysics:
 
     def ball_in_beam_frame(self) -> np.ndarray:
         """The ball centre's (x, y, z) in the beam's frame, m: origin at the middle of the beam,
-        on the hinge axis's height (seed 1: on the hinge axis)."""
+        on the hinge axis's height (the UFPA bench: on the hinge axis)."""
         return np.array(self._ball_xyz())
 
     def ball_position(self) -> float:

@@ -1,28 +1,30 @@
-"""Reference signals x_ref(t) for the ball, in metres (SPEC.md: + toward the right sensor).
+"""Reference signals x_ref(t) for the ball, in metres (+ toward the right sensor).
 
-The periodic waves are the firmware's own (seed 1 Appendix A, lines 150–173): with the phase
-``tf = (t mod period) / period``,
+The periodic waves are the firmware's own (Côrte Real (2021), Appendix A, lines 150–173): with the
+phase ``tf = (t mod period) / period``,
 
 =========  ======================================================
-square     +A for tf < ½, −A after (seed 1 Fig. 42: 20 s, 175 mm)
-sine       A sin(2π tf) (seed 1 Fig. 43: 10 s, 200 mm)
+square     +A for tf < ½, −A after (Côrte Real (2021) Fig. 42: 20 s, 175 mm)
+sine       A sin(2π tf) (Côrte Real (2021) Fig. 43: 10 s, 200 mm)
 triangle   (4 tf − 1) A for tf < ½, (3 − 4 tf) A after
 sawtooth   (2 tf − 1) A
 =========  ======================================================
 
 plus ``constant`` and ``random_steps`` (set-points drawn within ±175 mm, each held 3–8 s), the
 training default. Every reference must stay inside the sensed travel, |x_ref| ≤ 225 mm
-(seed 1 §4.2.1), or it is refused.
+(Côrte Real (2021) §4.2.1), or it is refused.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ballbeam_env.checks import finite
 from ballbeam_env.params import bench_params
 
 __all__ = ["Reference", "REFERENCE_NAMES", "make_reference"]
@@ -40,8 +42,13 @@ class Reference:
         """Start a new episode (random references draw their sequence here)."""
 
     def describe(self) -> dict[str, float | str]:
-        """Name and parameters, for ``info`` and result tables."""
-        return {"name": self.name}
+        """Name and parameters (a dataclass's public fields), for ``info`` and result tables."""
+        described: dict[str, float | str] = {"name": self.name}
+        if dataclasses.is_dataclass(self):
+            for spec in dataclasses.fields(self):
+                if not spec.name.startswith("_"):
+                    described[spec.name] = getattr(self, spec.name)
+        return described
 
 
 @dataclass
@@ -52,14 +59,6 @@ class _Periodic(Reference):
 
     def _phase(self, t: float) -> float:
         return (t % self.period) / self.period
-
-    def describe(self) -> dict[str, float | str]:
-        return {
-            "name": self.name,
-            "amplitude": self.amplitude,
-            "period": self.period,
-            "offset": self.offset,
-        }
 
 
 class _Square(_Periodic):
@@ -100,9 +99,6 @@ class _Constant(Reference):
     def __call__(self, t: float) -> float:
         return self.value
 
-    def describe(self) -> dict[str, float | str]:
-        return {"name": self.name, "value": self.value}
-
 
 @dataclass
 class _RandomSteps(Reference):
@@ -139,20 +135,15 @@ class _RandomSteps(Reference):
             self._extend()
         return float(self._values[np.searchsorted(self._times, t, side="right") - 1])
 
-    def describe(self) -> dict[str, float | str]:
-        return {
-            "name": self.name,
-            "amplitude": self.amplitude,
-            "hold_min": self.hold_min,
-            "hold_max": self.hold_max,
-        }
-
 
 @dataclass
 class _Callable(Reference):
     function: Callable[[float], float]
     travel: float
     name = "callable"
+
+    def describe(self) -> dict[str, float | str]:
+        return {"name": self.name}  # a function has no parameters to report
 
     def __call__(self, t: float) -> float:
         value = float(self.function(t))
@@ -164,7 +155,8 @@ class _Callable(Reference):
         return value
 
 
-# name -> (class, defaults). Periodic defaults: seed 1's experiments (§5.2) for square and sine,
+# name -> (class, defaults). Periodic defaults: the experiments of Côrte Real (2021) (§5.2) for
+# square and sine,
 # the firmware's defaults (150 mm, 20 s; lines 22, 27) for the others.
 _PERIODIC = {
     "square": (_Square, {"amplitude": 0.175, "period": 20.0, "offset": 0.0}),
@@ -173,15 +165,6 @@ _PERIODIC = {
     "sawtooth": (_Sawtooth, {"amplitude": 0.150, "period": 20.0, "offset": 0.0}),
 }
 REFERENCE_NAMES = ("random_steps", "square", "sine", "triangle", "sawtooth", "constant")
-
-
-def _number(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
-        raise ValueError(f"reference_kwargs[{name!r}]={value!r} must be a number")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"reference_kwargs[{name!r}]={value!r} must be finite")
-    return value
 
 
 def make_reference(
@@ -199,7 +182,7 @@ def make_reference(
         ``amplitude`` (m), ``period`` (s), ``offset`` (m) for the periodic waves; ``value`` (m)
         for ``constant``; ``amplitude``, ``hold_min``, ``hold_max`` (s) for ``random_steps``.
     travel : float, optional
-        m, the bound on |x_ref|: the bench's sensed travel (default: the seed-1 bench's).
+        m, the bound on |x_ref|: the bench's sensed travel (default: the UFPA bench's).
 
     Raises
     ------
@@ -235,7 +218,10 @@ def make_reference(
             f"reference_kwargs has {sorted(unknown)} not understood by reference={reference!r}; "
             f"allowed keys: {sorted(allowed)}"
         )
-    values = {key: _number(key, kwargs.get(key, default)) for key, default in allowed.items()}
+    values = {
+        key: finite(f"reference_kwargs[{key!r}]", kwargs.get(key, default))
+        for key, default in allowed.items()
+    }
     if reference == "constant":
         _check_travel("value", abs(values["value"]), travel)
         return _Constant(values["value"])

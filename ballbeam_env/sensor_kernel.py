@@ -6,9 +6,9 @@ curve, cross-talk, faults): :mod:`ballbeam_env.sensors` documents the model and 
 state and random draws; this module only computes. About 1–2 µs a cycle instead of ~20 µs in
 Python.
 
-:func:`read_windows` does what the Arduino does with a 20 ms cycle's samples (seed 1's
-listing, lines 186–250): the mode filter of each window with its tie rule, the calibration lookup
-``range[i]``, the validity test and the fused position ``xt``, in float32 as the AVR holds
+:func:`read_windows` does what the Arduino does with a 20 ms cycle's samples (the listing of
+Côrte Real (2021), lines 186–250): the mode filter of each window with its tie rule, the calibration
+lookup ``range[i]``, the validity test and the fused position ``xt``, in float32 as the AVR holds
 them. :mod:`ballbeam_env.sensors` has the same steps as separate, vectorised, validated
 public functions (``mode_filter_windows``, ``range_from_code``, ``reading_status``,
 ``fuse_position``); the tests check this kernel against them. It exists because the separate
@@ -25,7 +25,7 @@ __all__ = ["STATUS_NAMES", "fill_samples", "mean_position", "modes", "read_windo
 STATUS_NAMES = ("ok", "too_close", "conflict", "blind")
 """``read_windows``' status codes 0–3, named as :func:`ballbeam_env.sensors.reading_status`."""
 
-# The listing's constants (sensors.py holds the documented originals; a test checks these).
+# The listing's constants (sensors/firmware.py holds the documented originals; a test checks these).
 MIN_RANGE_MM = 65
 SET_RANGE_MM = 200
 MID_RANGE_MM = 290

@@ -1,4 +1,4 @@
-"""The GOTECK GS-5515MG hobby servo, as seed 1 measured it (§2.3.1, §3.2; Fig. 34 blocks a–e).
+"""The GOTECK GS-5515MG servo, as Côrte Real (2021) measured it (§2.3.1, §3.2; Fig. 34 a–e).
 
 Command path, at physics rate::
 
@@ -27,7 +27,7 @@ Where each flaw lives:
 The deadband rule implemented: the servo keeps a set-point ``s`` (µs). A received pulse ``p``
 replaces it only when ``|p − s| > deadband_us / 2`` (4 µs); otherwise the correction is not
 executed. A slowly ramped command therefore moves ``s`` in steps just over 4 µs, and a reversal
-needs 8 µs: positions are held within an 8 µs band (0.8°), the seed's "discretised in 8 µs
+needs 8 µs: positions are held within an 8 µs band (0.8°), the source's "discretised in 8 µs
 intervals" reading of the datasheet's dead band width (§2.3.1.2.1).
 """
 
@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from ballbeam_env import servo_kernel
+from ballbeam_env import checks, servo_kernel
 from ballbeam_env.callbacks import register_control, unregister_control
 from ballbeam_env.physics import BallBeamPhysics
 
@@ -61,7 +61,7 @@ class ServoParams:
     Every flaw can be switched off on its own; :meth:`ideal` switches them all off.
     """
 
-    # --- the pulse path (seed 1 §2.3.1.1, Eq. 1, §3.2.1, firmware) ---------------------------
+    # --- the pulse path (Côrte Real (2021) §2.3.1.1, Eq. 1, §3.2.1, firmware) ---------------------
     level_pulse_us: float = 1860.0
     """Pulse that holds the beam level, µs (firmware ``servoOffset = 1860 * 2`` ticks)."""
     us_per_deg: float = 10.0
@@ -74,7 +74,7 @@ class ServoParams:
     """Timer1 resolution, µs: 16 MHz / prescaler 8 (firmware lines 139–142; OCR1A in ticks)."""
     frame_s: float = 0.020
     """PWM frame, s: ICR1 = 39999 at 0.5 µs (firmware line 139, §2.3.1.1)."""
-    # --- the flaws (seed 1 §2.3.1.2) ---------------------------------------------------------
+    # --- the flaws (Côrte Real (2021) §2.3.1.2) ---------------------------------------------------
     deadband_us: float = 8.0
     """Dead band width, µs (§2.3.1.2.1, datasheet): no correction within ±deadband_us/2."""
     speed_deg_per_s: float = 60.0 / 0.28
@@ -127,17 +127,13 @@ class ServoParams:
             "response_bandwidth",
         )
         for name in positive:
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"ServoParams.{name}={value!r} must be a positive finite number")
+            checks.positive(f"ServoParams.{name}", getattr(self, name))
         if not 0.0 < self.slew_accel_fraction <= 1.0:
             raise ValueError(
                 f"ServoParams.slew_accel_fraction={self.slew_accel_fraction!r} must be in (0, 1]"
             )
         for name in ("deadband_us", "backlash_deg", "rotor_inertia", "loop_damping"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"ServoParams.{name}={value!r} must be a finite number >= 0")
+            checks.non_negative(f"ServoParams.{name}", getattr(self, name))
         if not self.pulse_min_us < self.level_pulse_us < self.pulse_max_us:
             raise ValueError(
                 f"ServoParams.level_pulse_us={self.level_pulse_us} must lie inside "

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from ballbeam_env import checks
 from ballbeam_env.physics import BallBeamPhysics
 
 __all__ = ["SRV02Params", "SRV02Model", "SRV02Stats"]
@@ -83,10 +84,10 @@ class SRV02Params:
     """The SRV02's optical encoder: 1024 lines in quadrature (config_servo ``K_ENC``)."""
     loop_bandwidth: float = 50.0
     """ω_n, rad/s, of the position loop designed on the first-order model. The BB01 leaves the
-    inner loop to the lab; 50 rad/s is ≈ 8 times seed 2's fastest design poles (−6 ± 2j), so
-    that the beam follows the α̈ the seed's controllers command (a 22 rad/s loop, Quanser's
-    SRV02 lab specification of 5 % overshoot at 0.2 s peak time, destabilises seed 2's third
-    pole set: docs/quanser.md). A choice, not a specification."""
+    inner loop to the lab; 50 rad/s is ≈ 8 times the fastest design poles of Nascimento (2021)
+    (−6 ± 2j), so that the beam follows the α̈ the source's controllers command (a 22 rad/s loop,
+    Quanser's SRV02 lab specification of 5 % overshoot at 0.2 s peak time, destabilises the third
+    pole set of Nascimento (2021): docs/quanser.md). A choice, not a specification."""
     loop_damping_ratio: float = 0.8
     """ζ of the designed position loop (≈ 1.5 % overshoot to a small step). A choice."""
     kp: float | None = None
@@ -110,13 +111,9 @@ class SRV02Params:
             "loop_damping_ratio",
         )
         for name in positive:
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"SRV02Params.{name}={value!r} must be a positive finite number")
+            checks.positive(f"SRV02Params.{name}", getattr(self, name))
         for name in ("equivalent_damping", "gear_inertia"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"SRV02Params.{name}={value!r} must be a finite number >= 0")
+            checks.non_negative(f"SRV02Params.{name}", getattr(self, name))
         for name in ("kp", "kv"):
             value = getattr(self, name)
             if value is not None and not math.isfinite(value):

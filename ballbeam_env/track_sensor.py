@@ -5,7 +5,7 @@ wiper of a potentiometer, so the voltage on the rod is linear in the ball's posi
 user manual §2.2.1). Quanser's calibration (``config_bb.m``: K_BS = −L/10 m/V) maps the beam's
 length L onto 10 V, ±5 V at its ends; the DAQ reads it with a 12-bit ADC over ±10 V
 (0.21 mm per code). :class:`TrackSensor` has the role :class:`ballbeam_env.sensors.SensorPair`
-has on seed 1's bench: it turns the true ball position into what the DAQ holds, with
+has on the UFPA bench: it turns the true ball position into what the DAQ holds, with
 
 * the linear transfer and the unit's gain and offset errors (randomised per episode on demand);
 * white voltage noise (the wiper's contact noise; not published, low trust);

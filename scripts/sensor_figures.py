@@ -7,8 +7,8 @@ Two PNGs:
   ``rangeLevel`` / ``voltLevel``), with the fold-back below 65 mm and the datasheet's
   inverse-distance law beyond 320 mm; beside it, the firmware's mapping code → distance.
 - ``sensor_fig12_trace.png``: 640 raw samples of the right sensor 104 µs apart with the ball in
-  slight motion, like seed 1 Fig. 12: two updates, the quiet stretch after each, the 32 LED
-  spikes one per 9 samples, and what a 36-sample mode and mean make of it.
+  slight motion, like Côrte Real (2021) Fig. 12: two updates, the quiet stretch after each, the 32
+  LED spikes one per 9 samples, and what a 36-sample mode and mean make of it.
 
 Usage::
 
@@ -154,7 +154,7 @@ def trace_figure(path: Path, seed: int) -> None:
         xlabel="sample (104 µs apart)",
         ylabel="code",
         xlim=(0, n_samples),
-        title="Raw samples like seed 1 Fig. 12: quiet after an update, then 32 LED spikes",
+        title="Raw samples like Côrte Real (2021) Fig. 12: quiet after an update, 32 LED spikes",
     )
     ax.set_ylim(samples.min() - 3, samples.max() + 3)
     ax.grid(alpha=0.3)

@@ -117,7 +117,7 @@ def test_randomized_benches_are_seeded_and_reported() -> None:
 @pytest.mark.parametrize("recalibrate", [True, False])
 def test_randomized_bench_readings_use_the_benchs_calibration(recalibrate: bool) -> None:
     # A randomised bench is recalibrated for its drawn sensors (Randomization default); the
-    # switch keeps seed 1's table. The sensor readings and the PD's firmware on the raw ADC
+    # switch keeps the listing's table. The sensor readings and the PD's firmware on the raw ADC
     # windows both map codes with that table.
     from ballbeam_env.env import Randomization
     from ballbeam_env.sensors import build_range_lut, calibrated_range_lut, mode_filter_windows
@@ -150,7 +150,7 @@ def test_randomized_bench_readings_use_the_benchs_calibration(recalibrate: bool)
         assert term_s == term_a
         if term_s:
             break
-    # Without randomisation the table is seed 1's.
+    # Without randomisation the table is the listing's.
     gym.make("BallBeam-v0").reset(seed=21)
     assert BallBeamEnv().sensors.range_lut.tobytes() == seed1.tobytes()
 
@@ -210,7 +210,8 @@ def test_sb3_subproc_vec_env() -> None:
 
 
 def test_ideal_bench_rolls_at_k_sin_theta() -> None:
-    """Constant tilt on the ideal servo and sensor: ẍ = K sin θ within 1 % (seed 1 Eq. 7)."""
+    """Constant tilt on the ideal servo and sensor: ẍ = K sin θ within 1 % (Côrte Real (2021),
+    Eq. 7)."""
     env = gym.make(
         "BallBeam-v0",
         servo="ideal",

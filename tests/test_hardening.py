@@ -1,4 +1,4 @@
-"""Hostile inputs (property-based), a CI-sized soak, and the physics watchdog (issue 10)."""
+"""Hostile inputs (property-based), a CI-sized soak, and the physics watchdog."""
 
 from __future__ import annotations
 
@@ -209,7 +209,7 @@ def test_mujoco_version_is_recent_enough() -> None:
     assert (major, minor) >= (3, 2)
 
 
-# --- seed 1's sensor pathologies, on purpose ----------------------------------------------
+# --- the UFPA bench's sensor pathologies, on purpose ----------------------------------------------
 
 
 def _hold_ball(env: BallBeamEnv, x: float, steps: int) -> dict:

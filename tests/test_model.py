@@ -72,7 +72,7 @@ def test_ball_matches_the_dataclass(model: mujoco.MjModel) -> None:
     assert ball.type[0] == mujoco.mjtGeom.mjGEOM_SPHERE
     assert ball.size[0] == pytest.approx(P.ball.radius)
     assert model.body("ball").mass[0] == pytest.approx(P.ball.mass)
-    # A solid sphere: J = 2 m R² / 5 about every axis (seed 1 §3.1.2).
+    # A solid sphere: J = 2 m R² / 5 about every axis (Côrte Real (2021) §3.1.2).
     np.testing.assert_allclose(model.body("ball").inertia, [P.ball.inertia] * 3, rtol=1e-9)
     assert ball.condim[0] == 3  # condim 4/6 jams a ball on two rails
 
@@ -85,7 +85,8 @@ def test_rails_give_the_measured_contact_spacing(model: mujoco.MjModel) -> None:
     assert y_right == pytest.approx(P.rail_offset_y, abs=1e-9)
     assert left.pos[2] == pytest.approx(P.rail_axis_z, abs=1e-9)
     # Contact points: on the line from the seated ball's centre to each rail axis, R from the
-    # centre. Their spacing is W = 11 mm (seed 1 §3.1.4), computed from the compiled geometry.
+    # centre. Their spacing is W = 11 mm (Côrte Real (2021) §3.1.4), computed from the compiled
+    # geometry.
     centre = np.array([0.0, P.ball_rest_z])
     points = []
     for y in (y_left, y_right):
@@ -149,7 +150,7 @@ def test_joints_and_limits(model: mujoco.MjModel) -> None:
     assert play.bodyid[0] == model.body("horn").id
     assert model.body("horn").parentid[0] == model.body("beam").id
     assert bool(play.limited[0])
-    # The servo's gear play: ±1.7° at the beam (seed 1 §2.3.1.2.3, Eq. 2: atan(9.5/320)).
+    # The servo's gear play: ±1.7° at the beam (Côrte Real (2021) §2.3.1.2.3, Eq. 2: atan(9.5/320)).
     assert play.range[1] == pytest.approx(math.radians(1.7), rel=1e-6)
     assert math.degrees(math.atan(9.5 / 320)) == pytest.approx(1.7, abs=0.005)
 

@@ -1,4 +1,5 @@
-"""The physics layer: rolling dynamics against seed 1 Eq. 7, robustness, read-outs, bad input."""
+"""The physics layer: rolling dynamics against Côrte Real (2021) Eq. 7, robustness, read-outs, bad
+input."""
 
 from __future__ import annotations
 
@@ -27,12 +28,12 @@ def _measured_acceleration(theta_deg: float, x0: float = -0.2) -> tuple[float, f
 
 @pytest.mark.parametrize("theta_deg", [2.0, 5.0, 10.0, 15.0])
 def test_rolling_acceleration_matches_seed1_eq7(theta_deg: float) -> None:
-    """ẍ = K sin θ, K = g(20R² − 5W²)/(28R² − 5W²), within 0.5 % (seed 1 Eqs. 7, 11)."""
+    """ẍ = K sin θ, K = g(20R² − 5W²)/(28R² − 5W²), within 0.5 % (Côrte Real (2021) Eqs. 7, 11)."""
     physics = BallBeamPhysics()
     p = physics.params
     R, W, g = p.ball.radius, p.ball.contact_spacing, p.gravity  # noqa: N806
     K = g * (20 * R**2 - 5 * W**2) / (28 * R**2 - 5 * W**2)  # noqa: N806
-    assert K == pytest.approx(6.70, abs=0.005)  # the seed's Eq. 11 value
+    assert K == pytest.approx(6.70, abs=0.005)  # the source's Eq. 11 value
     accel, theta = _measured_acceleration(theta_deg)
     assert theta == pytest.approx(math.radians(theta_deg), abs=1e-5)
     assert accel == pytest.approx(K * math.sin(theta), rel=5e-3)

@@ -1,7 +1,7 @@
-"""Tests of the IR sensor pair, the ADC windows and the firmware's sensor blocks (issue 4).
+"""Tests of the IR sensor pair, the ADC windows and the firmware's sensor blocks.
 
-Expected values come from seed 1 (its §2.3.2 measurements and the Appendix A listing, with the
-firmware arithmetic redone by hand or by a literal float32 transcription here) or from the
+Expected values come from Côrte Real (2021) (its §2.3.2 measurements and the Appendix A listing,
+with the firmware arithmetic redone by hand or by a literal float32 transcription here) or from the
 bench geometry, never from this implementation's own output.
 """
 
@@ -43,7 +43,7 @@ from ballbeam_env.sensors import (
 BENCH = bench_params("ufpa")
 CENTRE_MM = (BENCH.sensor_face_x - BENCH.ball.radius) * 1e3  # 290 mm: face to ball, centred
 T_CYCLE = BENCH.control_period
-SAMPLE_S = 104e-6  # seed 1 §2.3.2.2.1
+SAMPLE_S = 104e-6  # Côrte Real (2021) §2.3.2.2.1
 F32 = np.float32
 
 
@@ -75,7 +75,7 @@ def mm_per_code(distance_mm: float, sensor: int) -> float:
 
 # --- the firmware's constants and blocks -------------------------------------------------------
 def test_tables_are_the_listings() -> None:
-    # Appendix A lines 33–41, retyped from the seed.
+    # Appendix A lines 33–41, retyped from the source.
     assert (MIN_RANGE_MM, SET_RANGE_MM, MID_RANGE_MM, MAX_RANGE_MM) == (65, 200, 290, 320)
     assert RANGE_LEVEL_MM == (320, 290, 260, 230, 200, 170, 140, 110, 100, 90, 80, 75, 70, 65)
     assert VOLT_LEVEL_CODE[0] == (30, 42, 53, 60, 67, 79, 91, 109, 117, 125, 137, 143, 148, 154)
@@ -459,7 +459,7 @@ def test_spikes(sensor: int) -> None:
     spikes = noisy - held
     n_spikes = (spikes != 0).sum(axis=1)
     assert np.mean(n_spikes >= 3) > 0.9  # 35 samples at one spike per ≈ 9: 3–4 each
-    assert np.all(spikes[spikes != 0] >= 3)  # upward, at least 3 codes (issue 4)
+    assert np.all(spikes[spikes != 0] >= 3)  # upward, at least 3 codes
     for row in spikes:  # one per ≈ 9 samples (9.5 on the left's slower clock)
         gaps = np.diff(np.flatnonzero(row))
         assert np.all((gaps >= 9) & (gaps <= 10))
@@ -531,8 +531,8 @@ def test_unit_spread() -> None:
 
 
 def test_the_bench_units_recalibrated_give_the_firmware_table_bit_for_bit() -> None:
-    # Seed 1's calibration procedure on seed 1's own sensors records seed 1's voltLevel table,
-    # so the recalibrated mapping is the firmware's, to the bit.
+    # the calibration procedure of Côrte Real (2021) on the bench's own sensors records the
+    # listing's voltLevel table, so the recalibrated mapping is the firmware's, to the bit.
     assert calibration_codes(SensorParams()) == VOLT_LEVEL_CODE
     firmware = build_range_lut()
     for lut in (
@@ -556,7 +556,7 @@ def test_a_recalibrated_unit_reads_its_calibration_distances(seed: int) -> None:
     unit = pair.unit_params
     assert (unit.gain_left, unit.offset_left_v) != (1.0, 0.0)
     fixed = SensorPair(seed=seed, randomize=True, recalibrate=False)
-    assert fixed.unit_params == unit  # same draw, seed 1's table
+    assert fixed.unit_params == unit  # same draw, the listing's table
     assert fixed.range_lut.tobytes() == build_range_lut().tobytes()
     miscalibration_mm = 0.0
     for sensor in (0, 1):
@@ -566,7 +566,7 @@ def test_a_recalibrated_unit_reads_its_calibration_distances(seed: int) -> None:
             assert code == calibration_codes(unit)[sensor][j]
             # The recalibrated firmware maps it back to the distance (float32 1/(1/d)) ...
             assert pair.range_lut[sensor, code] == pytest.approx(distance_mm, rel=1e-6)
-            # ... and seed 1's table, on this unit, generally does not.
+            # ... and the listing's table, on this unit, generally does not.
             miscalibration_mm = max(
                 miscalibration_mm, abs(range_from_code(code, sensor) - distance_mm)
             )
@@ -584,8 +584,8 @@ def test_a_recalibrated_unit_reads_its_calibration_distances(seed: int) -> None:
 
 
 def test_raw_trace_matches_fig12_timing() -> None:
-    # Seed 1 §2.3.2.2.1 (right sensor): update at sample 135, quiet to 186, 32 pulses from 187
-    # to 466 one per 9 samples, quiet from 471 until the next update at 496.
+    # Côrte Real (2021) §2.3.2.2.1 (right sensor): update at sample 135, quiet to 186, 32 pulses
+    # from 187 to 466 one per 9 samples, quiet from 471 until the next update at 496.
     pair = SensorPair(SensorParams(crosstalk=False), seed=4)
     period, phase = pair.periods_s[1], pair.phases_s[1]
     update_s = phase + math.ceil((0.1 - phase) / period) * period
@@ -603,8 +603,8 @@ def test_raw_trace_matches_fig12_timing() -> None:
 
 
 def test_reading_changes_only_in_frames_where_its_sensor_updated() -> None:
-    # A Sharp unit holds its output between updates (datasheet timing chart, seed 1 Fig. 13),
-    # and the mode filter removes the LED spikes, so a sensor's filtered code can change from
+    # A Sharp unit holds its output between updates (datasheet timing chart, Côrte Real (2021) Fig.
+    # 13), and the mode filter removes the LED spikes, so a sensor's filtered code can change from
     # one 20 ms frame to the next only if an update fell between the two windows' centres
     # (ball moving: updates that do not change the code are common at long range).
     pair = SensorPair(seed=7)
@@ -630,7 +630,7 @@ def test_reading_changes_only_in_frames_where_its_sensor_updated() -> None:
 
 
 def test_fused_reading_is_noisiest_near_the_centre() -> None:
-    # Seed 1 §4.3.2.1, §5.2.1: the position is least certain in the central region (both
+    # Côrte Real (2021) §4.3.2.1, §5.2.1: the position is least certain in the central region (both
     # sensors at mid range, weighted handover, cross-talk), best close to a sensor.
     def spread_mm(x: float) -> float:
         pair = SensorPair(seed=31)

@@ -1,4 +1,4 @@
-"""The GS-5515MG model against seed 1's measured flaws (§2.3.1.2, Eqs. 13–15)."""
+"""The GS-5515MG model against the flaws Côrte Real (2021) measured (§2.3.1.2, Eqs. 13–15)."""
 
 from __future__ import annotations
 

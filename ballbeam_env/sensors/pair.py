@@ -69,9 +69,9 @@ class SensorPair:
     recalibrate : bool
         The firmware's calibration table (:attr:`range_lut`) at each :meth:`reset`: True, the
         table recorded for the units in use (:func:`calibrated_range_lut`: a bench calibrated
-        for its own sensors, seed 1's procedure); False, seed 1's table whatever the units (a
-        randomised unit is then a *miscalibrated* sensor). Identical for the bench's units.
-        Read at every :meth:`reset`, so it may be changed between episodes.
+        for its own sensors, the procedure of Côrte Real (2021)); False, the listing's table
+        whatever the units (a randomised unit is then a *miscalibrated* sensor). Identical for the
+        bench's units. Read at every :meth:`reset`, so it may be changed between episodes.
     """
 
     def __init__(
@@ -221,7 +221,7 @@ class SensorPair:
         """This episode's unit's noiseless continuous output code (see :func:`transfer_code`)."""
         return transfer_code(distance_mm, sensor, self._unit)
 
-    # --- faults (issue 10: seed 1's pathologies on purpose) ------------------------------------
+    # --- faults (the UFPA bench's pathologies on purpose) ------------------------------------
     def set_fault(
         self,
         sensor: int,
@@ -390,7 +390,7 @@ class SensorPair:
         return out
 
     def raw_samples(self, t: float, x: float, sensor: int, n_samples: int) -> NDArray[np.uint8]:
-        """n consecutive raw conversions of one channel from time t (as seed 1 Fig. 12).
+        """n consecutive raw conversions of one channel from time t (as Côrte Real (2021) Fig. 12).
 
         Same model and history as :meth:`adc_windows` (and shares its clock of calls: t must
         not go backwards); for diagnostics and figures.

@@ -10,13 +10,13 @@ units. :class:`~ballbeam_env.sensors.SensorPair` samples these units in time. Se
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields, replace
 from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ballbeam_env import checks
 from ballbeam_env.sensors.firmware import (
     _N_CODES,
     LEFT,
@@ -32,15 +32,15 @@ __all__ = ["SensorParams", "calibrated_range_lut", "calibration_codes", "transfe
 
 _CONVERSION_S = 104e-6
 """One ATmega328 conversion: 13 ADC clocks at 16 MHz / 128 (prescaler, line 123) = 104 µs,
-the spacing seed 1 quotes for Fig. 12 (§2.3.2.2.1)."""
+the spacing Côrte Real (2021) quotes for Fig. 12 (§2.3.2.2.1)."""
 
 
 @dataclass(frozen=True)
 class SensorParams:
-    """The two GP2Y0A21YK0F sensors and the ADC sampling, each field with its seed source.
+    """The two GP2Y0A21YK0F sensors and the ADC sampling, each field with its source.
 
-    Defaults are the bench's own two sensors (seed 1); :meth:`randomized` draws another pair
-    of units within the datasheet's spread. Geometry (sensor faces, ball radius, end stops) is
+    Defaults are the bench's own two sensors (Côrte Real (2021)); :meth:`randomized` draws another
+    pair of units within the datasheet's spread. Geometry (sensor faces, ball radius, end stops) is
     the bench's and lives in :class:`ballbeam_env.params.BenchParams`.
 
     Raises
@@ -70,10 +70,10 @@ class SensorParams:
     """Conversions of the old channel at the start of the right window, 0 or 1. The firmware
     writes ADMUX after the left window (line 184) while the free-running ADC is already
     converting; per the ATmega328 datasheet that conversion still uses the old channel, so the
-    right window's first sample is a left conversion (SPEC.md, "ADC window")."""
+    right window's first sample is a left conversion (``docs/sensors.md``, "ADC windows")."""
     right_window_delay_s: float = 0.0
     """s: extra time between the left window's last sample and the right window's first,
-    beyond one sample spacing. 0 as SPEC.md has it (72 back-to-back conversions); see
+    beyond one sample spacing. 0: 72 back-to-back conversions; see
     ``docs/sensors.md`` for why the real firmware may leave a gap here."""
 
     # --- output steps (§2.3.2.2.4) ------------------------------------------------------------
@@ -95,7 +95,7 @@ class SensorParams:
     sensor). A sensor of period P has its burst timing scaled by P / this: one oscillator clocks
     the whole measuring cycle (the datasheet's period spread is that oscillator's spread)."""
     spike_height_min_code: int = 4
-    """Smallest spike, codes above the held output (upward; ≥ 3 codes, issue 4; the choice of
+    """Smallest spike, codes above the held output (upward; ≥ 3 codes; the choice of
     sign and size is argued in ``docs/sensors.md``)."""
     spike_height_max_code: int = 10
     """Largest spike, codes; each spike's height is drawn uniformly in [min, max]."""
@@ -116,7 +116,7 @@ class SensorParams:
     target: illumination and collection each ∝ d⁻²), the stray light from the opposite LED
     does not, and a PSD's centroid error grows with stray/signal for small ratios."""
 
-    # --- transfer beyond the calibration table (datasheet, seed 1 Figs. 10–11) ---------------
+    # --- transfer beyond the calibration table (datasheet, Côrte Real (2021) Figs. 10–11) ---------
     datasheet_vo_80cm_v: float = 0.4
     """V: typical output at 80 cm (GP2Y0A21YK0F datasheet, electro-optical characteristics)."""
     datasheet_delta_vo_v: float = 1.9
@@ -129,7 +129,7 @@ class SensorParams:
     """V: the datasheet's ± spread of the 80 → 10 cm change (1.65–2.15 V): the gain spread."""
     foldback_peak_mm: float = 60.0
     """mm: where the output peaks before folding back ("peak near 6–7 cm", datasheet Fig. 10
-    of seed 1). Between it and 65 mm the table's last zone is continued in 1/d."""
+    of Côrte Real (2021)). Between it and 65 mm the table's last zone is continued in 1/d."""
     foldback_contact_fraction: float = 0.25
     """Output at contact (0 mm) as a fraction of the peak; below the peak the output falls
     linearly in distance to it (assumed: the datasheet's curve is not tabulated below 10 cm)."""
@@ -160,13 +160,7 @@ class SensorParams:
                     "an integer",
                 )
             else:
-                require(
-                    isinstance(value, (int, float, np.number))
-                    and not isinstance(value, bool)
-                    and math.isfinite(value),
-                    spec.name,
-                    "a finite number",
-                )
+                checks.finite(spec.name, value)
         for name in (
             "period_left_s",
             "period_right_s",
@@ -181,7 +175,7 @@ class SensorParams:
             "gain_left",
             "gain_right",
         ):
-            require(getattr(self, name) > 0, name, "> 0")
+            checks.positive(name, getattr(self, name))
         for name in (
             "period_spread_s",
             "right_window_delay_s",
@@ -192,7 +186,7 @@ class SensorParams:
             "datasheet_vo_80cm_spread_v",
             "datasheet_delta_vo_spread_v",
         ):
-            require(getattr(self, name) >= 0, name, "≥ 0")
+            checks.non_negative(name, getattr(self, name))
         require(
             self.period_spread_s < self.period_nominal_s,
             "period_spread_s",
@@ -299,7 +293,7 @@ class _TransferCurve:
     """Distance → continuous output code of one sensor unit (before the 19.5 mV steps).
 
     From the far field to the fold-back peak the curve is piecewise linear in u = 1/d (the
-    datasheet's near-linear law, seed 1 Fig. 11) through the knots
+    datasheet's near-linear law, Côrte Real (2021) Fig. 11) through the knots
     ``u = 0, 1/320, …, 1/65, 1/peak`` with codes ``b, voltLevel…, peak``: the far law
     ``b + a/d`` (linear in 1/d) between infinity and 320 mm, the firmware's table between 320
     and 65 mm (so the firmware's own mapping, linear in 1/d per zone, inverts it), and the
@@ -403,8 +397,8 @@ def transfer_code(
 def calibration_codes(params: SensorParams | None = None) -> tuple[tuple[int, ...], ...]:
     """The ``voltLevel`` table a bench's builder would record for a pair of units.
 
-    Seed 1's calibration: a still ball at each ``RANGE_LEVEL_MM`` distance, the code the
-    firmware reads there. Without noise that is the unit's transfer curve at the distance on
+    The calibration of Côrte Real (2021): a still ball at each ``RANGE_LEVEL_MM`` distance, the code
+    the firmware reads there. Without noise that is the unit's transfer curve at the distance on
     the output's 19.5 mV steps (round half up, as the model's output and
     :meth:`SensorPair.ideal_codes` have it); the mode filter removes the LED spikes and the
     cross-talk averages out. For the bench's own units this gives back ``VOLT_LEVEL_CODE``.
