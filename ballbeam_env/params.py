@@ -220,7 +220,7 @@ class BenchParams:
 
     @property
     def tilt_range(self) -> tuple[float, float]:
-        """rad: the beam hinge's range (low, high). Seed 1: ±the stop; a linkage bench: the
+        """rad: the beam hinge's range (low, high). The UFPA bench: ±the stop; a linkage bench: the
         beam angles at the servo's −/+ travel (slightly asymmetric: the link tilts)."""
         four_bar = self.four_bar
         if four_bar is None:
@@ -230,8 +230,8 @@ class BenchParams:
 
     @property
     def command_limit(self) -> float:
-        """rad: the full scale of the action, a servo output angle. Seed 1: the ±20° stop (the
-        shaft drives the beam directly); a linkage bench: the servo's travel."""
+        """rad: the full scale of the action, a servo output angle. The UFPA bench: the ±20° stop
+        (the shaft drives the beam directly); a linkage bench: the servo's travel."""
         if self.linkage is None:
             return self.tilt_limit
         return math.radians(self.linkage.servo_travel_deg)

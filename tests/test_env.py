@@ -131,9 +131,9 @@ def test_randomized_bench_readings_use_the_benchs_calibration(recalibrate: bool)
     assert info_s["randomization"]["recalibrate_sensors"] is recalibrate
     assert info_s["randomization"] == info_a["randomization"]
     pair = env_s.unwrapped.sensors
-    own, seed1 = calibrated_range_lut(pair.unit_params), build_range_lut()
-    assert own.tobytes() != seed1.tobytes()  # the drawn units need their own table
-    table = own if recalibrate else seed1
+    own, listing = calibrated_range_lut(pair.unit_params), build_range_lut()
+    assert own.tobytes() != listing.tobytes()  # the drawn units need their own table
+    table = own if recalibrate else listing
     assert pair.range_lut.tobytes() == table.tobytes()
     assert env_a.unwrapped.sensors.range_lut.tobytes() == table.tobytes()
     pd_s, pd_a = make_controller("pd", env_s), make_controller("pd", env_a)
@@ -152,7 +152,7 @@ def test_randomized_bench_readings_use_the_benchs_calibration(recalibrate: bool)
             break
     # Without randomisation the table is the listing's.
     gym.make("BallBeam-v0").reset(seed=21)
-    assert BallBeamEnv().sensors.range_lut.tobytes() == seed1.tobytes()
+    assert BallBeamEnv().sensors.range_lut.tobytes() == listing.tobytes()
 
 
 def test_pickle_round_trip() -> None:

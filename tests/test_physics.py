@@ -27,7 +27,7 @@ def _measured_acceleration(theta_deg: float, x0: float = -0.2) -> tuple[float, f
 
 
 @pytest.mark.parametrize("theta_deg", [2.0, 5.0, 10.0, 15.0])
-def test_rolling_acceleration_matches_seed1_eq7(theta_deg: float) -> None:
+def test_rolling_acceleration_matches_corte_real_eq7(theta_deg: float) -> None:
     """ẍ = K sin θ, K = g(20R² − 5W²)/(28R² − 5W²), within 0.5 % (Côrte Real (2021) Eqs. 7, 11)."""
     physics = BallBeamPhysics()
     p = physics.params

@@ -429,7 +429,7 @@ def test_a_reading_is_about_one_period_old(seed: int) -> None:
 
 def noise_phase_windows(pair: SensorPair, sensor: int, windows: np.ndarray):
     """Split a still ball's windows of one sensor by where they fall in its own cycle, from the
-    seed's Fig. 12 timing: 51 quiet samples after an update, then pulses at 52 + 9 m samples
+    source's Fig. 12 timing: 51 quiet samples after an update, then pulses at 52 + 9 m samples
     (m = 0 … 31, timing scaled by the sensor's period over Fig. 12's 37.5 ms)."""
     scale = pair.periods_s[sensor] / 37.5e-3
     first_pulse_s, last_pulse_s = 52 * SAMPLE_S * scale, (52 + 31 * 9) * SAMPLE_S * scale
