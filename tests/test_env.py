@@ -7,6 +7,7 @@ import pickle
 import subprocess
 import sys
 import warnings
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -14,6 +15,7 @@ import pytest
 
 import ballbeam_env  # noqa: F401 - registers the ids
 from ballbeam_env.env import BallBeamEnv
+from ballbeam_env.rollout import run_episode
 
 
 def _rollout(env: gym.Env, seed: int, steps: int = 60) -> tuple[np.ndarray, list[float]]:
@@ -114,12 +116,28 @@ def test_randomized_benches_are_seeded_and_reported() -> None:
     assert info["randomization"] == {}
 
 
+class _Watched:
+    """A controller whose observations and actions are kept, for comparing two runs."""
+
+    def __init__(self, controller: Any) -> None:
+        self.controller, self.seen, self.actions = controller, [], []
+
+    def reset(self) -> None:
+        self.controller.reset()
+
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
+        action = self.controller.act(obs, info)
+        self.seen.append(np.array(obs))
+        self.actions.append(np.array(action))
+        return action
+
+
 @pytest.mark.parametrize("recalibrate", [True, False])
 def test_randomized_bench_readings_use_the_benchs_calibration(recalibrate: bool) -> None:
     # A randomised bench is recalibrated for its drawn sensors (Randomization default); the
     # switch keeps the listing's table. The sensor readings and the PD's firmware on the raw ADC
     # windows both map codes with that table.
-    from ballbeam_env.env import Randomization
+    from ballbeam_env import Randomization  # the public path
     from ballbeam_env.sensors import build_range_lut, calibrated_range_lut, mode_filter_windows
     from controllers import make_controller
 
@@ -136,20 +154,17 @@ def test_randomized_bench_readings_use_the_benchs_calibration(recalibrate: bool)
     table = own if recalibrate else listing
     assert pair.range_lut.tobytes() == table.tobytes()
     assert env_a.unwrapped.sensors.range_lut.tobytes() == table.tobytes()
-    pd_s, pd_a = make_controller("pd", env_s), make_controller("pd", env_a)
-    pd_s.reset()
-    pd_a.reset()
-    for _ in range(150):  # 3 s of the random-step reference
-        codes = mode_filter_windows(obs_a)
+    pd_s = _Watched(make_controller("pd", env_s))
+    pd_a = _Watched(make_controller("pd", env_a))
+    run_s = run_episode(env_s, pd_s, seed=21, steps=150)  # 3 s of the random-step reference
+    run_a = run_episode(env_a, pd_a, seed=21, steps=150)
+    assert (run_s.steps, run_s.terminated) == (run_a.steps, run_a.terminated)
+    for action_s, action_a in zip(pd_s.actions, pd_a.actions, strict=True):
+        assert np.array_equal(action_a, action_s)  # same readings, same PD
+    for seen_s, seen_a in zip(pd_s.seen, pd_a.seen, strict=True):
+        codes = mode_filter_windows(seen_a)
         for sensor in (0, 1):  # the env's reading is the table at the window's mode
-            assert obs_s[sensor] == np.float32(float(table[sensor, codes[sensor]]) * 1e-3)
-        action = pd_s.act(obs_s, info_s)
-        assert np.array_equal(pd_a.act(obs_a, info_a), action)  # same readings, same PD
-        obs_s, _, term_s, _, info_s = env_s.step(action)
-        obs_a, _, term_a, _, info_a = env_a.step(action)
-        assert term_s == term_a
-        if term_s:
-            break
+            assert seen_s[sensor] == np.float32(float(table[sensor, codes[sensor]]) * 1e-3)
     # Without randomisation the table is the listing's.
     gym.make("BallBeam-v0").reset(seed=21)
     assert BallBeamEnv().sensors.range_lut.tobytes() == listing.tobytes()

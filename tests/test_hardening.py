@@ -11,6 +11,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+from conftest import valid_env_kwargs
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -26,16 +27,7 @@ _SETTINGS = settings(
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
 )
 
-valid_kwargs = st.fixed_dictionaries(
-    {
-        "servo": st.sampled_from(["gs5515mg", "ideal"]),
-        "sensor": st.sampled_from(["sharp", "ideal"]),
-        "obs_mode": st.sampled_from(["sensor", "adc", "state"]),
-        "reference": st.sampled_from(REFERENCE_NAMES),
-        "randomize": st.booleans(),
-        "reset_noise_scale": st.floats(0.0, 0.225),
-    }
-)
+valid_kwargs = valid_env_kwargs("ufpa")
 
 # Actions: anything finite, including far outside [-1, 1] and float extremes.
 finite_actions = st.lists(

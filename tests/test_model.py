@@ -40,26 +40,19 @@ def test_compiler_uses_radians_and_autolimits() -> None:
     assert '<compiler angle="radian" autolimits="true"/>' in text
 
 
+# Each kind of named element: the model's count of it and its first index that has a name.
 _NAMED = {
-    "body": ("nbody", mujoco.mjtObj.mjOBJ_BODY, 1),  # body 0 is the world
-    "joint": ("njnt", mujoco.mjtObj.mjOBJ_JOINT, 0),
-    "geom": ("ngeom", mujoco.mjtObj.mjOBJ_GEOM, 0),
-    "site": ("nsite", mujoco.mjtObj.mjOBJ_SITE, 0),
-    "actuator": ("nu", mujoco.mjtObj.mjOBJ_ACTUATOR, 0),
-    "sensor": ("nsensor", mujoco.mjtObj.mjOBJ_SENSOR, 0),
-    "tendon": ("ntendon", mujoco.mjtObj.mjOBJ_TENDON, 0),
-    "equality": ("neq", mujoco.mjtObj.mjOBJ_EQUALITY, 0),
-    "camera": ("ncam", mujoco.mjtObj.mjOBJ_CAMERA, 0),
-    "light": ("nlight", mujoco.mjtObj.mjOBJ_LIGHT, 0),
-    "material": ("nmat", mujoco.mjtObj.mjOBJ_MATERIAL, 0),
-    "mesh": ("nmesh", mujoco.mjtObj.mjOBJ_MESH, 0),
-    "key": ("nkey", mujoco.mjtObj.mjOBJ_KEY, 0),
+    "body": ("nbody", 1),  # body 0 is the world
+    **{kind: (f"n{kind}", 0) for kind in ("geom", "site", "sensor", "tendon", "light", "mesh")},
+    **{"joint": ("njnt", 0), "actuator": ("nu", 0), "equality": ("neq", 0)},
+    **{"camera": ("ncam", 0), "material": ("nmat", 0), "key": ("nkey", 0)},
 }
 
 
 @pytest.mark.parametrize("kind", sorted(_NAMED))
 def test_every_element_is_named_uniquely(model: mujoco.MjModel, kind: str) -> None:
-    count_attr, obj, first = _NAMED[kind]
+    count_attr, first = _NAMED[kind]
+    obj = getattr(mujoco.mjtObj, f"mjOBJ_{kind.upper()}")
     count = getattr(model, count_attr)
     assert count > first, f"the model has no {kind}"
     names = [mujoco.mj_id2name(model, obj, i) for i in range(first, count)]

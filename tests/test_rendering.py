@@ -16,6 +16,7 @@ import tempfile
 import imageio.v3 as iio
 import numpy as np
 import pytest
+from conftest import assert_only_balls_changed
 
 from ballbeam_env import rendering
 from ballbeam_env.physics import BallBeamPhysics
@@ -104,15 +105,7 @@ def test_ball_seen_where_it_is(renderer: FrameRenderer, physics: BallBeamPhysics
         spots.append(renderer.project(physics.data, _ball_center(physics)))
     radius = _ball_radius_px(renderer, physics)
     assert 5 < radius < 40  # a 30 mm ball at about a metre: 9 px at 640 x 480
-    changed = _changed(*frames)
-    rows, cols = np.mgrid[0:H, 0:W]
-    near = np.zeros((H, W), dtype=bool)
-    for col, row in spots:
-        disc = (cols + 0.5 - col) ** 2 + (rows + 0.5 - row) ** 2 <= (radius + 2) ** 2
-        near |= disc
-        # The ball's disc is (nearly) all changed: it is drawn there in one frame, not the other.
-        assert changed[disc].mean() > 0.6
-    assert changed[~near].sum() == 0
+    assert_only_balls_changed(_changed(*frames), spots, radius, fraction=0.6)
     # The left spot shows steel in the first frame: grey (no hue), neither black nor white.
     col, row = spots[0]
     ball = frames[0][int(row) - 2 : int(row) + 3, int(col) - 2 : int(col) + 3].reshape(-1, 3)
