@@ -89,23 +89,15 @@ def transfer_figure(path: Path) -> None:
     ax_curve.text(330, 100, "datasheet law\nb + a/d beyond 320 mm", fontsize=8)
     ax_curve.axvline(580, color="0.3", lw=0.8, ls=":")
     ax_curve.text(583, 60, "far end stop\n(580 mm)", fontsize=7, rotation=90)
-    ax_curve.set(
-        xlabel="distance face → ball surface (mm)",
-        ylabel="output (codes of 19.53 mV)",
-        title="GP2Y0A21YK0F transfer, the bench's two units",
-        xlim=(0, 600),
-        ylim=(0, 175),
+    labels = (
+        ("distance face → ball surface (mm)", "output (codes of 19.53 mV)", (0, 600), (0, 175)),
+        ("mode code (ADCH)", "firmware range (mm)", (0, 180), (50, 340)),
     )
-    ax_curve.legend(fontsize=8)
-    ax_map.set(
-        xlabel="mode code (ADCH)",
-        ylabel="firmware range (mm)",
-        title="firmware mapping (lines 203–211)",
-        xlim=(0, 180),
-        ylim=(50, 340),
-    )
-    ax_map.legend(fontsize=8)
-    for ax in (ax_curve, ax_map):
+    titles = ("GP2Y0A21YK0F transfer, the bench's two units", "firmware mapping (lines 203–211)")
+    axes = (ax_curve, ax_map)
+    for ax, (xlabel, ylabel, xlim, ylim), title in zip(axes, labels, titles, strict=True):
+        ax.set(xlabel=xlabel, ylabel=ylabel, title=title, xlim=xlim, ylim=ylim)
+        ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
