@@ -15,7 +15,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["choice", "real", "finite", "positive", "non_negative", "positive_int", "vector"]
+__all__ = [
+    "attributes",
+    "choice",
+    "real",
+    "finite",
+    "positive",
+    "non_negative",
+    "positive_int",
+    "vector",
+]
 
 
 def choice(name: str, value: object, allowed: Sequence[Any]) -> Any:
@@ -79,3 +88,18 @@ def vector(name: str, value: object, n: int, dtype: type = float) -> NDArray[Any
     if arr.shape != (n,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name}={value!r} must be a sequence of {n} finite numbers")
     return arr
+
+
+def attributes(
+    obj: object, *, positive: Sequence[str] = (), non_negative: Sequence[str] = ()
+) -> None:
+    """Check a parameter object's named attributes: those in ``positive`` finite and > 0, those
+    in ``non_negative`` finite and >= 0; the message names ``Class.attribute``."""
+    owner = type(obj).__name__
+    for name in positive:
+        _positive(f"{owner}.{name}", getattr(obj, name))
+    for name in non_negative:
+        _non_negative(f"{owner}.{name}", getattr(obj, name))
+
+
+_positive, _non_negative = positive, non_negative  # the checks, under names attributes() keeps

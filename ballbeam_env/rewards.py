@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from ballbeam_env.checks import non_negative
+from ballbeam_env.checks import attributes
 
 __all__ = ["RewardWeights", "reward", "tolerance"]
 
@@ -40,8 +40,8 @@ class RewardWeights:
     """m: the tracking part falls to 0.1 at 105 mm off target."""
 
     def __post_init__(self) -> None:
-        for name in ("tracking", "tilt", "smooth", "tracking_bound", "tracking_margin"):
-            non_negative(f"RewardWeights.{name}", getattr(self, name))
+        names = ("tracking", "tilt", "smooth", "tracking_bound", "tracking_margin")
+        attributes(self, non_negative=names)
         if not math.isclose(self.tracking + self.tilt + self.smooth, 1.0, rel_tol=1e-9):
             raise ValueError("RewardWeights: tracking + tilt + smooth must equal 1")
         if self.tracking_margin == 0:

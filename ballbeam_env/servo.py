@@ -116,24 +116,24 @@ class ServoParams:
     """Finite stiffness (off: a stiff position loop that the ball's load does not move)."""
 
     def __post_init__(self) -> None:
-        positive = (
-            "us_per_deg",
-            "tick_us",
-            "frame_s",
-            "speed_deg_per_s",
-            "stall_torque",
-            "droop_deg_per_m",
-            "pulse_min_us",
-            "response_bandwidth",
+        checks.attributes(
+            self,
+            positive=(
+                "us_per_deg",
+                "tick_us",
+                "frame_s",
+                "speed_deg_per_s",
+                "stall_torque",
+                "droop_deg_per_m",
+                "pulse_min_us",
+                "response_bandwidth",
+            ),
+            non_negative=("deadband_us", "backlash_deg", "rotor_inertia", "loop_damping"),
         )
-        for name in positive:
-            checks.positive(f"ServoParams.{name}", getattr(self, name))
         if not 0.0 < self.slew_accel_fraction <= 1.0:
             raise ValueError(
                 f"ServoParams.slew_accel_fraction={self.slew_accel_fraction!r} must be in (0, 1]"
             )
-        for name in ("deadband_us", "backlash_deg", "rotor_inertia", "loop_damping"):
-            checks.non_negative(f"ServoParams.{name}", getattr(self, name))
         if not self.pulse_min_us < self.level_pulse_us < self.pulse_max_us:
             raise ValueError(
                 f"ServoParams.level_pulse_us={self.level_pulse_us} must lie inside "

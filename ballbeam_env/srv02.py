@@ -98,22 +98,22 @@ class SRV02Params:
     """The ±``voltage_limit`` clip (the speed and torque limit). Off for ``"ideal"``."""
 
     def __post_init__(self) -> None:
-        positive = (
-            "armature_resistance",
-            "torque_constant",
-            "back_emf_constant",
-            "gear_ratio",
-            "gear_efficiency",
-            "motor_efficiency",
-            "rotor_inertia",
-            "voltage_limit",
-            "loop_bandwidth",
-            "loop_damping_ratio",
+        checks.attributes(
+            self,
+            positive=(
+                "armature_resistance",
+                "torque_constant",
+                "back_emf_constant",
+                "gear_ratio",
+                "gear_efficiency",
+                "motor_efficiency",
+                "rotor_inertia",
+                "voltage_limit",
+                "loop_bandwidth",
+                "loop_damping_ratio",
+            ),
+            non_negative=("equivalent_damping", "gear_inertia"),
         )
-        for name in positive:
-            checks.positive(f"SRV02Params.{name}", getattr(self, name))
-        for name in ("equivalent_damping", "gear_inertia"):
-            checks.non_negative(f"SRV02Params.{name}", getattr(self, name))
         for name in ("kp", "kv"):
             value = getattr(self, name)
             if value is not None and not math.isfinite(value):

@@ -49,3 +49,16 @@ def test_vector_shape_and_finiteness() -> None:
     for bad in ([1.0], [1.0, np.nan], "ab"):
         with pytest.raises(ValueError, match="p="):
             checks.vector("p", bad, 2)
+
+
+def test_attributes_names_the_class_and_the_attribute() -> None:
+    class Params:
+        gain = 2.0
+        delay = 0.0
+        lag = -1.0
+
+    checks.attributes(Params(), positive=("gain",), non_negative=("delay",))
+    with pytest.raises(ValueError, match=r"^Params\.delay=0\.0 must be a finite positive number"):
+        checks.attributes(Params(), positive=("gain", "delay"))
+    with pytest.raises(ValueError, match=r"^Params\.lag=-1\.0 must be a finite number >= 0"):
+        checks.attributes(Params(), non_negative=("delay", "lag"))

@@ -21,27 +21,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from ballbeam_env import sensor_kernel as _kernel
 
-__all__ = [
-    "LEFT",
-    "MAX_RANGE_MM",
-    "MID_RANGE_MM",
-    "MIN_RANGE_MM",
-    "RANGE_LEVEL_MM",
-    "RIGHT",
-    "SET_RANGE_MM",
-    "VOLT_LEVEL_CODE",
-    "build_range_lut",
-    "fuse_position",
-    "fuse_positions",
-    "mode_filter",
-    "mode_filter_windows",
-    "range_from_code",
-    "ranges_from_codes",
-    "reading_status",
-    "readings_valid",
-    "readings_valid_array",
-]
-
 LEFT = 0
 """Index of the left sensor (at −x; firmware ``i = 0``, ADC channel 0)."""
 RIGHT = 1

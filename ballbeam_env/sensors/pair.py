@@ -21,8 +21,6 @@ from ballbeam_env.params import BenchParams, bench_params
 from ballbeam_env.sensors.firmware import _RANGE_LUT_MM, LEFT, RIGHT, _check_sensor
 from ballbeam_env.sensors.sharp import SensorParams, _curve, calibrated_range_lut, transfer_code
 
-__all__ = ["SensorFault", "SensorPair"]
-
 _DRAW_BLOCK = 128
 """Updates per block of random draws (≈ 5 s of one sensor)."""
 

@@ -28,8 +28,6 @@ from ballbeam_env.sensors.firmware import (
     build_range_lut,
 )
 
-__all__ = ["SensorParams", "calibrated_range_lut", "calibration_codes", "transfer_code"]
-
 _CONVERSION_S = 104e-6
 """One ATmega328 conversion: 13 ADC clocks at 16 MHz / 128 (prescaler, line 123) = 104 µs,
 the spacing Côrte Real (2021) quotes for Fig. 12 (§2.3.2.2.1)."""
@@ -161,32 +159,33 @@ class SensorParams:
                 )
             else:
                 checks.finite(spec.name, value)
-        for name in (
-            "period_left_s",
-            "period_right_s",
-            "period_nominal_s",
-            "sample_spacing_s",
-            "supply_v",
-            "spike_interval_s",
-            "spike_timing_period_s",
-            "crosstalk_knee_mm",
-            "datasheet_vo_80cm_v",
-            "datasheet_delta_vo_v",
-            "gain_left",
-            "gain_right",
-        ):
-            checks.positive(name, getattr(self, name))
-        for name in (
-            "period_spread_s",
-            "right_window_delay_s",
-            "spike_first_delay_s",
-            "crosstalk_near_code",
-            "crosstalk_far_code",
-            "crosstalk_exponent",
-            "datasheet_vo_80cm_spread_v",
-            "datasheet_delta_vo_spread_v",
-        ):
-            checks.non_negative(name, getattr(self, name))
+        checks.attributes(
+            self,
+            positive=(
+                "period_left_s",
+                "period_right_s",
+                "period_nominal_s",
+                "sample_spacing_s",
+                "supply_v",
+                "spike_interval_s",
+                "spike_timing_period_s",
+                "crosstalk_knee_mm",
+                "datasheet_vo_80cm_v",
+                "datasheet_delta_vo_v",
+                "gain_left",
+                "gain_right",
+            ),
+            non_negative=(
+                "period_spread_s",
+                "right_window_delay_s",
+                "spike_first_delay_s",
+                "crosstalk_near_code",
+                "crosstalk_far_code",
+                "crosstalk_exponent",
+                "datasheet_vo_80cm_spread_v",
+                "datasheet_delta_vo_spread_v",
+            ),
+        )
         require(
             self.period_spread_s < self.period_nominal_s,
             "period_spread_s",
