@@ -124,12 +124,21 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
     as the bench's estimator and predictor provide.
 
     ``obs_mode="adc"``: ``Box(0, 255, (2, 36), uint8)``, the raw ADC windows of the cycle (left
-    row, right row), as ``SensorPair.adc_windows``. Its 2-D shape draws stable-baselines3's
-    ``check_env`` shape warning (a non-image 2-D Box); flatten it for MLP policies.
+    row, right row; ADCH codes, 19.53 mV each), as ``SensorPair.adc_windows``. Its 2-D shape draws
+    stable-baselines3's ``check_env`` shape warning (a non-image 2-D Box); flatten it for MLP
+    policies.
 
-    ``obs_mode="state"``: ``Box(float32, (5,))``, the true ``(x [m], ẋ [m/s], θ [rad],
-    θ̇ [rad/s], x_ref [m])`` now, with no delay: for the state feedback of Nascimento (2021)
-    and debugging (θ is the beam angle: Nascimento's α on the BB01).
+    ``obs_mode="state"``: ``Box(float32, (5,))``, the true state now, with no delay: for the
+    state feedback of Nascimento (2021) and debugging (θ is the beam angle: Nascimento's α on
+    the BB01):
+
+    | Num | Observation                                            | Min  | Max  | Unit  |
+    |-----|--------------------------------------------------------|------|------|-------|
+    | 0   | ball position x                                        | -inf | inf  | m     |
+    | 1   | ball velocity ẋ                                        | -inf | inf  | m/s   |
+    | 2   | beam angle θ                                           | -inf | inf  | rad   |
+    | 3   | beam rate θ̇                                            | -inf | inf  | rad/s |
+    | 4   | reference x_ref at the time the action will act       | -inf | inf  | m     |
 
     ``BallBeamQuanser-v0``, ``obs_mode="sensor"`` (default), ``Box(float32, (4,))`` — what the
     DAQ holds when the controller runs, sampled at the end of the step just simulated (the
