@@ -9,13 +9,21 @@ constants.
 
 from __future__ import annotations
 
+import importlib
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-__all__ = ["Controller", "make_controller", "register_controller", "CONTROLLERS"]
+__all__ = [
+    "BUILTIN_MODULES",
+    "CONTROLLERS",
+    "Controller",
+    "available_controllers",
+    "make_controller",
+    "register_controller",
+]
 
 
 class Controller(ABC):
@@ -34,6 +42,14 @@ class Controller(ABC):
 
 CONTROLLERS: dict[str, Callable[..., Controller]] = {}
 """Factories by name; each takes ``(env, **kwargs)``."""
+
+BUILTIN_MODULES: tuple[str, ...] = (
+    "controllers.firmware.pd",
+    "controllers.bench_state_feedback",
+    "controllers.ppo",  # imports torch only when a policy is loaded
+)
+"""The modules whose import registers the shipped controllers. They are named, not imported,
+here: the registry sits below every controller module, none of which it imports statically."""
 
 
 def register_controller(
@@ -54,11 +70,12 @@ def make_controller(name: str, env: Any, **kwargs: Any) -> Controller:
     Parameters
     ----------
     name : str
-        ``"pd"`` (seed 1's firmware), ``"place"``, ``"lqr"`` (seed 2's designs on the bench),
-        ``"ppo"`` (the shipped policy), or a path to a policy file.
+        ``"pd"`` (the firmware of Côrte Real (2021)), ``"place"``, ``"lqr"`` (the designs of
+        Nascimento (2021) on the bench), ``"ppo"`` (the shipped policy), or a path to a policy
+        file; :func:`available_controllers` lists the names.
     env : gymnasium.Env
     **kwargs
-        Passed to the controller (e.g. ``tuning="seed"``).
+        Passed to the controller (e.g. ``Kp=0.5`` for ``"pd"``).
 
     Raises
     ------
@@ -76,11 +93,14 @@ def make_controller(name: str, env: Any, **kwargs: Any) -> Controller:
     return CONTROLLERS[name](env, **kwargs)
 
 
+def available_controllers() -> tuple[str, ...]:
+    """The names :func:`make_controller` knows, sorted (the shipped controllers loaded)."""
+    _load_builtin()
+    return tuple(sorted(CONTROLLERS))
+
+
 def _load_builtin() -> None:
     # Importing the modules registers their controllers; done lazily so that importing
     # ``controllers`` stays cheap (no torch unless the PPO controller is asked for).
-    from controllers import (  # noqa: F401
-        bench_state_feedback,
-        pd_predictor,
-        ppo,  # imports torch only when a policy is loaded
-    )
+    for module in BUILTIN_MODULES:
+        importlib.import_module(module)

@@ -1,6 +1,6 @@
-"""``FirmwareLoop`` against seed 1's firmware (Appendix A listing) and its equations.
+"""``FirmwareLoop`` against the firmware listing of Côrte Real (2021) and its equations.
 
-Expected values are written here from the listing and the paper (Eqs. 25, 27–29), by hand, in
+Expected values are written here from the listing and the thesis (Eqs. 25, 27–29), by hand, in
 their own indexing — never by calling the implementation under test. Windows of ADC codes are
 built from the calibration table ``VOLT_LEVEL_CODE``. "Line N" is a line of the listing.
 """
@@ -9,12 +9,15 @@ from __future__ import annotations
 
 import math
 
+import gymnasium
 import numpy as np
 import pytest
 
+import ballbeam_env  # noqa: F401 - registers BallBeam-v0
 from ballbeam_env.params import bench_params
 from ballbeam_env.sensors import RANGE_LEVEL_MM, VOLT_LEVEL_CODE
-from controllers.pd_predictor import (
+from controllers import make_controller
+from controllers.firmware import (
     FIRMWARE_K,
     FirmwareLoop,
     FirmwareParams,
@@ -83,7 +86,7 @@ def test_firmware_k_is_the_float32_formula_of_line_9() -> None:
     k = g * (F32(20) * r2 - F32(5) * w2) / (F32(28) * r2 - F32(5) * w2)
     assert FIRMWARE_K == k
     assert abs(float(FIRMWARE_K) - bench.K) <= 2 * float(np.spacing(k))
-    assert round(float(FIRMWARE_K), 2) == 6.70  # seed 1 Eq. 11
+    assert round(float(FIRMWARE_K), 2) == 6.70  # Côrte Real (2021) Eq. 11
 
 
 def test_params_defaults_are_the_listing_values() -> None:
@@ -623,3 +626,48 @@ def test_engage_and_external_reference_for_an_environment_controller() -> None:
     core = PDPredictor()
     core.step(r.xt_mm / 1e3, 0.05, True)
     assert float(core.theta_deg) == r.theta_deg and core.ocr1a == r.ocr1a
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("valid_limit", 0),
+        ("valid_limit", 1.0),
+        ("u_max_deg", 0.0),
+        ("u_max_deg", 21.0),
+        ("sample_period", 0.0),
+        ("sample_period", "0.02"),
+    ],
+)
+def test_bad_compiled_in_values_raise_naming_the_field(field: str, value: object) -> None:
+    with pytest.raises(ValueError, match=rf"^{field}"):
+        FirmwareParams(**{field: value})  # type: ignore[arg-type]
+
+
+# --- the environment's "pd" controller and the former module name -------------------------
+def test_former_module_name_exports_the_same_objects() -> None:
+    import controllers.firmware as firmware
+    import controllers.pd_predictor as facade
+    from controllers.base import CONTROLLERS
+
+    for name in facade.__all__:
+        assert getattr(facade, name) is getattr(firmware, name), name
+    assert CONTROLLERS["pd"](gymnasium.make("BallBeam-v0")).loop.params.Kp == 0.45
+
+
+def test_pd_design_curve_is_g_mf_from_the_start() -> None:
+    # G_mf = K Kp/(s² + K Kd s + K Kp): a reference held from x0 to r gives
+    # x0 + (r − x0)(1 − e^{−ζωn t}(cos ωd t + ζ/√(1 − ζ²) sin ωd t)) at the end of each frame.
+    env = gymnasium.make("BallBeam-v0")
+    ctrl = make_controller("pd", env, Kp=0.5, Kd=0.4)
+    x0, r, n = -0.1, 0.15, 400
+    K = env.unwrapped.physics.params.K
+    wn = math.sqrt(K * 0.5)
+    zeta = K * 0.4 / (2 * wn)
+    wd = wn * math.sqrt(1 - zeta**2)
+    t = (np.arange(n) + 1) * env.unwrapped.dt
+    decay = np.exp(-zeta * wn * t)
+    step = 1 - decay * (np.cos(wd * t) + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * t))
+    got = ctrl.linear_response(np.full(n, r), x0)
+    np.testing.assert_allclose(got, x0 + (r - x0) * step, rtol=0, atol=1e-12)
+    assert ctrl.linear_response([], x0).shape == (0,)
