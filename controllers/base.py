@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import importlib
 from abc import ABC, abstractmethod
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -20,6 +20,7 @@ __all__ = [
     "BUILTIN_MODULES",
     "CONTROLLERS",
     "Controller",
+    "LinearDesign",
     "available_controllers",
     "make_controller",
     "register_controller",
@@ -38,6 +39,33 @@ class Controller(ABC):
     @abstractmethod
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         """The action, shape (1,) float32 in [-1, 1], for the observation ``obs``."""
+
+
+@runtime_checkable
+class LinearDesign(Protocol):
+    """A controller designed on a linear model: it can say what its design promises.
+
+    Reports and tests put the design's response beside the simulated one (what is lost to
+    the sensors, the servo and the gears); ``isinstance(controller, LinearDesign)`` tells
+    whether a controller offers it.
+    """
+
+    def linear_response(self, x_ref: Sequence[float], x0: float = 0.0) -> np.ndarray:
+        """The design model's closed loop driven by a reference, from the ball at rest at ``x0``.
+
+        Parameters
+        ----------
+        x_ref : sequence of float, shape (n,)
+            m: the reference of each frame, as ``info["x_ref"]`` hands it to ``act``.
+        x0 : float
+            m: the ball's start.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            m: the ball's position at the end of each frame.
+        """
+        ...
 
 
 CONTROLLERS: dict[str, Callable[..., Controller]] = {}

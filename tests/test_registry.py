@@ -10,7 +10,7 @@ import pytest
 
 import ballbeam_env  # noqa: F401 - registers BallBeam-v0
 from controllers import available_controllers, make_controller
-from controllers.base import BUILTIN_MODULES, CONTROLLERS
+from controllers.base import BUILTIN_MODULES, CONTROLLERS, LinearDesign
 
 
 def test_available_controllers_are_the_shipped_ones_sorted() -> None:
@@ -39,3 +39,11 @@ def test_unknown_name_lists_the_known_ones() -> None:
         make_controller("pid", env)
     for name in available_controllers():
         assert name in str(info.value)
+
+
+def test_linear_design_marks_the_controllers_with_a_design_curve() -> None:
+    env = gymnasium.make("BallBeam-v0")
+    pd = make_controller("pd", env)
+    assert isinstance(pd, LinearDesign)
+    assert pd.linear_response([0.1, 0.1], 0.0).shape == (2,)
+    assert not isinstance(make_controller("ppo", env), LinearDesign)

@@ -30,9 +30,6 @@ arrays are indexed as in the listing: index 0 is the newest value.
 
 Firmware quirks kept (each has a test)
 --------------------------------------
-
-Firmware quirks kept (each has a test)
---------------------------------------
 1. ``validCount`` starts at −1 (line 50): at power-on control engages after 51 valid cycles,
    after a drop-out after 50; and the first valid cycle after power-on still gives
    ``xt[0] = 0`` because the position is computed only ``if (validCount > 0)`` (line 236).
@@ -71,7 +68,6 @@ Firmware quirks kept (each has a test)
     ``offset`` truncates too (``(unsigned int)commandValue * 2``, line 418).
 13. ``String.toFloat`` semantics: the parameter is the text after the first space, read as its
     leading number, else 0.0 (so ``bM`` alone sets ``bM = 0``).
-
 """
 
 from controllers.firmware.avr import FIRMWARE_K

@@ -7,7 +7,8 @@ executes truncated *and* flags); :meth:`SerialInterpreter.command` takes one lin
 serial terminator (the firmware ends a command on ``'\\r'`` only: line 326's
 ``!(c == '\\r') || (c == '\\n')`` appends a CRLF's ``'\\n'`` to the next command, which then
 is not recognised); the interpreter runs after the frame's overflow (line 322's ``while`` has
-an empty body), which only shifts the next window in time and is not modelled.
+an empty body), which only shifts the next window in time and is not modelled. The
+interpreter's own quirks are items 6 and 11–13 of :mod:`controllers.firmware`'s list.
 """
 
 from __future__ import annotations
@@ -168,23 +169,22 @@ class SerialInterpreter:
             return f"n.....: {p.n} elementos"
         if name == "d":
             return f"d.....: {p.d} ciclos"
-        if name == "ke":
-            return f"ke.....: {print_float(core._ke * HUNDRED, 1)}%"
-        if name in ("Kp", "Kd", "fd"):
-            return f"{name}.....: {print_float(getattr(p, name), 2)}"
-        if name == "bM":
-            return f"bM.....: {print_float(core._backlash_max, 1)}°"
-        if name == "bB":
-            return f"bB.....: {print_float(core._backlash_band * THOUSAND, 0)}mm"
-        if name == "tR":
-            return f"tR.....: {print_float(core._torque_ratio, 2)}°/m"
-        if name == "xr":
-            return f"xr.....: {print_float(ref.xr * THOUSAND, 0)}mm"
         if name == "wave":
             return f"wave....: {ref.wave}{_WAVE_NAMES.get(ref.wave, '')}"
-        if name == "peak":
-            return f"peak....: {print_float(ref.peak * THOUSAND, 0)}mm"
-        return f"period..: {print_float(F32(ref.Tr) / MILLION, 0)}s"  # period
+        # The float lines: label, the value the firmware holds, digits printed, unit.
+        label, value, digits, unit = {
+            "ke": ("ke.....: ", core._ke * HUNDRED, 1, "%"),
+            "Kp": ("Kp.....: ", p.Kp, 2, ""),
+            "Kd": ("Kd.....: ", p.Kd, 2, ""),
+            "fd": ("fd.....: ", p.fd, 2, ""),
+            "bM": ("bM.....: ", core._backlash_max, 1, "°"),
+            "bB": ("bB.....: ", core._backlash_band * THOUSAND, 0, "mm"),
+            "tR": ("tR.....: ", core._torque_ratio, 2, "°/m"),
+            "xr": ("xr.....: ", ref.xr * THOUSAND, 0, "mm"),
+            "peak": ("peak....: ", ref.peak * THOUSAND, 0, "mm"),
+            "period": ("period..: ", F32(ref.Tr) / MILLION, 0, "s"),
+        }[name]
+        return f"{label}{print_float(value, digits)}{unit}"
 
     def _status(self) -> str:
         """Lines 384–409."""

@@ -6,7 +6,7 @@ of operations. The sensor blocks (mode filter, calibration mapping, validity tes
 handover/fusion) are :mod:`ballbeam_env.sensors`', one implementation for the project; the loop
 keeps the validity counter (lines 47–50, 214–231) and the report flag. Its serial command
 interpreter (lines 320–588) is :class:`~controllers.firmware.interpreter.SerialInterpreter`.
-"Quirk N" is a numbered item of :mod:`controllers.firmware`'s docstring.
+"Quirk N" is item N of :mod:`controllers.firmware`'s list of firmware quirks.
 """
 
 from __future__ import annotations

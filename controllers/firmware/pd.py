@@ -92,24 +92,13 @@ class PDController(Controller):
         self.reset()
 
     def linear_response(self, x_ref: Sequence[float], x0: float = 0.0) -> np.ndarray:
-        """The design's response: G_mf driven by the reference (Eq. 22 of Côrte Real (2021)).
+        """G_mf (Eq. 22 of Côrte Real (2021)) driven by the reference, from rest at ``x0``.
 
-        G_mf(s) = K Kp / (s² + K Kd s + K Kp) (:func:`controllers.pd_design.closed_loop_tf`
-        with the controller's Kp, Kd and the plant's K) through
-        :func:`controllers.pd_design.sampled_response` at the frame period, from the ball at
-        rest at ``x0``: what perfect tracking of the design gives.
-
-        Parameters
-        ----------
-        x_ref : sequence of float, shape (n,)
-            m: the reference of each frame, as :meth:`act` gets it.
-        x0 : float
-            m: the ball's start.
-
-        Returns
-        -------
-        ndarray, shape (n,)
-            m: the ball's position at the end of each frame.
+        :meth:`controllers.base.LinearDesign.linear_response` for this controller:
+        K Kp / (s² + K Kd s + K Kp) (:func:`controllers.pd_design.closed_loop_tf` with the
+        controller's Kp, Kd and the plant's K) through
+        :func:`controllers.pd_design.sampled_response` at the frame period; the ball's
+        position at the end of each frame, m, one per reference sample.
         """
         # Imported here: python-control is slow to import and only the design curve needs it.
         from controllers.pd_design import closed_loop_tf, sampled_response

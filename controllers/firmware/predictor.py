@@ -4,7 +4,7 @@ Everything after the position reading ``xt[0]``: moving average, estimator, pred
 saturation, compensators, pulse (lines 250–304). It takes a position reading, a reference and
 the ``control`` flag, so a controller that gets its position from the environment (and follows
 the environment's ``x_ref``) calls :meth:`PDPredictor.step` directly and skips the sensor
-stages. "Quirk N" is a numbered item of :mod:`controllers.firmware`'s docstring.
+stages. "Quirk N" is item N of :mod:`controllers.firmware`'s list of firmware quirks.
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ class PDPredictor:
         """Load the tunables (float32) without touching the state.
 
         ``kd`` is recomputed only if asked (line 85 at start-up, line 485 on ``fd``); the
-        ``Kd`` command does not recompute it (quirk 6 of the module docstring).
+        ``Kd`` command does not recompute it (quirk 6).
         """
         t = F32(params.sample_period)
         self._n = params.n
