@@ -17,6 +17,12 @@ writes G_mf = 3/(s² + 3s + 3) (Eq. 22: 6.7 · 0.45 = 3.015 rounded to 3).
 The derivative is filtered, K_D s/(N K_D s + 1) (Eq. 24, N the firmware's ``fd``), and
 discretised by pole-zero mapping (Eq. 25): pole z = exp(−T/(N K_D)), the firmware's
 ``kd = pow(e, - T / (Kd * fd))`` (Appendix A line 85).
+
+The linear theory the measurements are held against is here once: :func:`g_mf` (Eq. 22 with
+the firmware's gains), :func:`theory_response` (its response to a sampled reference, the curve
+beside the measurements of Figs. 42–43) and :func:`theory_frequency` (its gain and lag at a
+period), both for the benchmark's theory rows; :func:`sampled_response` is the sampling they and
+the ``"pd"`` controller's design curve share.
 """
 
 from __future__ import annotations
