@@ -84,3 +84,9 @@ def _load_builtin() -> None:
         pd_predictor,
         ppo,  # imports torch only when a policy is loaded
     )
+
+
+def available_controllers() -> dict[str, Callable[..., Controller]]:
+    """The registry with the built-in controllers loaded: name -> factory (a copy)."""
+    _load_builtin()
+    return dict(CONTROLLERS)

@@ -25,6 +25,7 @@ import math
 from dataclasses import dataclass
 
 import control
+import numpy as np
 
 from ballbeam_env.params import bench_params
 
@@ -264,3 +265,23 @@ def derivative_filter_tf(T: float, Kd: float, fd: float) -> control.TransferFunc
     p = derivative_filter_pole(T, Kd, fd)
     n = float(fd)
     return control.tf([1.0, -1.0], [n, -n * p], float(T))
+
+
+def theory_response(t: np.ndarray, x_ref: np.ndarray) -> np.ndarray:
+    """The theoretical ball position: G_mf (Côrte Real (2021) Eq. 22) driven by the reference.
+
+    G_mf is :func:`closed_loop_tf` with the chosen gains on the bench's K. The reference is
+    piecewise constant over each control period (the environment holds it for the frame), so
+    G_mf is discretised with a zero-order hold at the recording's step: exact at the samples,
+    with each reference step at its own sample (a linear interpolation of the input would put
+    it half a period early). Zero initial state: the ball at rest in the middle.
+    """
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(x_ref, dtype=float)
+    if t.size < 2:
+        return np.zeros_like(u)
+    dt = float(np.median(np.diff(t)))
+    g_mf = closed_loop_tf(SEED1_DESIGN.Kp, SEED1_DESIGN.Kd)
+    discrete = control.sample_system(g_mf, dt, method="zoh")
+    response = control.forced_response(discrete, T=np.arange(t.size) * dt, U=u)
+    return np.asarray(response.outputs, dtype=float).reshape(-1)

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 # The installed console entry point, run as a module of the installed package.
-CLI = [sys.executable, "-c", "import sys; from ballbeam_env.cli import main; sys.exit(main())"]
+CLI = [sys.executable, "-c", "import sys; from ballbeam_apps.cli import main; sys.exit(main())"]
 TIMEOUT_S = 240.0
 
 

@@ -1,4 +1,4 @@
-"""``ballbeam bench`` (ballbeam_env.bench): scoring, determinism, outputs, resume, bad input.
+"""``ballbeam bench`` (ballbeam_apps.benchmark): scoring, determinism, outputs, resume, bad input.
 
 The scoring is checked on hand-made signals whose metrics are known in closed form (a
 second-order step response, constant and sinusoidal errors, an exponential recovery); the
@@ -20,8 +20,17 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from ballbeam_env import bench
-from ballbeam_env.bench import SCENARIOS, BenchConfig, BenchError, episode_metrics
+from ballbeam_apps import benchmark
+from ballbeam_apps.benchmark import (
+    SCENARIOS,
+    BenchmarkConfig,
+    BenchmarkError,
+    episode_metrics,
+)
+from ballbeam_apps.benchmark import episodes as benchmark_episodes
+from ballbeam_apps.benchmark import run as benchmark_run
+from ballbeam_apps.files import atomic_write
+from controllers.pd_design import theory_response
 
 # --- closed-form references ----------------------------------------------------------------
 
@@ -80,9 +89,9 @@ def test_theory_rows_of_the_square_test_match_g_mf_in_closed_form() -> None:
     K = bench_params("ufpa").K
     wn = math.sqrt(K * SEED1_DESIGN.Kp)
     zeta = K * SEED1_DESIGN.Kd / (2 * wn)
-    t = np.round(np.arange(0.0, 40.0 + 1e-9, bench.DT), 9)
+    t = np.round(np.arange(0.0, 40.0 + 1e-9, benchmark.DT), 9)
     x_ref = np.where((t // 10) % 2 == 0, 0.175, -0.175)  # the square test's reference
-    theory = bench._theory_response(t, x_ref)
+    theory = theory_response(t, x_ref)
     metrics, steps = episode_metrics({"t": t, "x": theory, "x_ref": x_ref}, SCENARIOS["square"])
     assert [round(s["to_mm"]) for s in steps] == [175, -175, 175, -175]
     for s in steps:
@@ -132,7 +141,7 @@ def test_disturbance_recovery_and_sine_gain_and_lag() -> None:
     assert m["recovery_time_s"] == pytest.approx(0.7 * math.log(0.05 / 0.010), abs=dt)
     # Sine: the response has 0.8 of the amplitude and lags 30°.
     period, amplitude = 10.0, 0.2
-    t = np.arange(0.0, 40.0 + bench.DT / 2, bench.DT)
+    t = np.arange(0.0, 40.0 + benchmark.DT / 2, benchmark.DT)
     ref = amplitude * np.sin(2 * np.pi * t / period)
     x = 0.8 * amplitude * np.sin(2 * np.pi * t / period - math.radians(30.0))
     m, _ = episode_metrics({"t": t, "x": x, "x_ref": ref}, SCENARIOS["sine"])
@@ -158,14 +167,14 @@ def test_a_small_reference_step_is_not_scored_and_ends_the_step_before_it() -> N
 # --- episodes: determinism -----------------------------------------------------------------
 
 
-def _episode(seed: int, scenario: str = "random_steps", duration: float = 3.0) -> bench.Episode:
-    config = BenchConfig(controllers=("pd",), scenarios=(scenario,), duration=duration, seeds=2)
-    episodes, _ = bench.plan_episodes(config)
+def _episode(seed: int, scenario: str = "random_steps", duration: float = 3.0) -> benchmark.Episode:
+    config = BenchmarkConfig(controllers=("pd",), scenarios=(scenario,), duration=duration, seeds=2)
+    episodes, _ = benchmark.plan_episodes(config)
     return next(e for e in episodes.values() if e.seed == seed)
 
 
 def test_same_seed_same_numbers_other_seed_other_numbers() -> None:
-    a, b, c = (bench.run_episode(_episode(s)) for s in (0, 0, 1))
+    a, b, c = (benchmark.record_episode(_episode(s)) for s in (0, 0, 1))
     for name in ("x", "x_ref", "theta", "theta_cmd", "action", "qpos"):
         np.testing.assert_array_equal(a["arrays"][name], b["arrays"][name])
     assert not np.array_equal(a["arrays"]["x_ref"], c["arrays"]["x_ref"])
@@ -177,7 +186,7 @@ def test_same_seed_same_numbers_other_seed_other_numbers() -> None:
 
 
 def test_the_tap_is_a_velocity_impulse_on_the_ball() -> None:
-    recording = bench.run_episode(_episode(0, "disturbance", duration=3.0))
+    recording = benchmark.record_episode(_episode(0, "disturbance", duration=3.0))
     arrays, meta = recording["arrays"], recording["meta"]
     k = meta["tap_index"]
     assert arrays["t"][k] == pytest.approx(0.4 * 3.0)
@@ -185,15 +194,15 @@ def test_the_tap_is_a_velocity_impulse_on_the_ball() -> None:
     # ball moves at about −0.3 m/s in the next frame (it sat at rest on +100 mm).
     x = arrays["x"]
     assert abs(x[k] - x[k - 1]) < 2e-3
-    velocity_after = (x[k + 2] - x[k + 1]) / bench.DT
+    velocity_after = (x[k + 2] - x[k + 1]) / benchmark.DT
     assert velocity_after == pytest.approx(-0.3, abs=0.05)
 
 
-# --- a tiny bench run: outputs, resume, atomic writes --------------------------------------
+# --- a tiny benchmark run: outputs, resume, atomic writes ----------------------------------
 
 
-def _tiny(out: Path, **changes: object) -> BenchConfig:
-    config = BenchConfig(
+def _tiny(out: Path, **changes: object) -> BenchmarkConfig:
+    config = BenchmarkConfig(
         controllers=("pd", "lqr"),
         scenarios=("square", "flaws"),
         out=out,
@@ -212,13 +221,13 @@ def _tiny(out: Path, **changes: object) -> BenchConfig:
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
-    out = tmp_path_factory.mktemp("bench") / "results"
-    return out, bench.run_benchmark(_tiny(out, jobs=2))  # the parallel path
+    out = tmp_path_factory.mktemp("benchmark") / "results"
+    return out, benchmark.run_benchmark(_tiny(out, jobs=2))  # the parallel path
 
 
 def test_tiny_run_writes_every_output(tiny_run: tuple[Path, dict]) -> None:
     out, results = tiny_run
-    variants = len(bench.flaw_variants())
+    variants = len(benchmark.flaw_variants())
     table = list(csv.DictReader((out / "benchmark.csv").open(encoding="utf-8")))
     # square: pd, lqr and the G_mf row; flaws: every variant for both controllers.
     assert len(table) == 3 + 2 * variants
@@ -262,7 +271,7 @@ def test_rerun_resumes_from_the_cache(tiny_run: tuple[Path, dict]) -> None:
     cache = out / ".cache" / "episodes"
     files = sorted(cache.glob("*.npz"))
     files[0].unlink()  # as if the run had been stopped before this episode
-    again = bench.run_benchmark(_tiny(out))
+    again = benchmark.run_benchmark(_tiny(out))
     assert again["meta"]["episodes_run"] == 1
     assert again["meta"]["episodes_cached"] == len(files) - 1
     assert again["summary"] == first["summary"] or all(
@@ -270,14 +279,14 @@ def test_rerun_resumes_from_the_cache(tiny_run: tuple[Path, dict]) -> None:
         == {k: v for k, v in b.items() if not k.startswith("act_")}
         for a, b in zip(again["summary"], first["summary"], strict=True)
     )
-    full = bench.run_benchmark(_tiny(out))
+    full = benchmark.run_benchmark(_tiny(out))
     assert full["meta"]["episodes_run"] == 0
 
 
 def test_an_interrupted_write_leaves_the_old_file_and_no_temporary(tmp_path: Path) -> None:
     target = tmp_path / "benchmark.json"
     target.write_text("old", encoding="utf-8")
-    with pytest.raises(KeyboardInterrupt), bench.atomic_write(target) as handle:
+    with pytest.raises(KeyboardInterrupt), atomic_write(target) as handle:
         handle.write('{"half": ')
         raise KeyboardInterrupt
     assert target.read_text(encoding="utf-8") == "old"
@@ -296,9 +305,9 @@ def test_an_interrupted_run_keeps_complete_outputs_and_cleans_up(
         handle.write('{"summary": [')  # type: ignore[attr-defined]
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(bench.json, "dump", interrupted)
+    monkeypatch.setattr(json, "dump", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        bench.run_benchmark(_tiny(out))
+        benchmark.run_benchmark(_tiny(out))
     assert (out / "benchmark.json").read_bytes() == before
     assert not [p for p in out.rglob("*.tmp")]  # the stale one removed, the new one undone
 
@@ -309,7 +318,7 @@ def test_a_terminated_run_leaves_no_partial_file_and_resumes(tmp_path: Path) -> 
 
     out = tmp_path / "results"
     command = [
-        sys.executable, "-m", "ballbeam_env.bench", "--controllers", "pd", "--scenarios",
+        sys.executable, "-m", "ballbeam_apps.benchmark", "--controllers", "pd", "--scenarios",
         "square", "--duration", "10", "--seeds", "3", "--video-size", "160x120",
         "--video-fps", "10", "--jobs", "2", "--no-progress", "--out", str(out),
     ]  # fmt: skip
@@ -332,8 +341,8 @@ def test_a_terminated_run_leaves_no_partial_file_and_resumes(tmp_path: Path) -> 
     assert not (out / "benchmark.json").exists()
     cached = len(list(cache.glob("*.npz")))
     assert 1 <= cached < 3, err
-    resumed = bench.run_benchmark(
-        BenchConfig(
+    resumed = benchmark.run_benchmark(
+        BenchmarkConfig(
             controllers=("pd",),
             scenarios=("square",),
             duration=10.0,
@@ -357,25 +366,25 @@ def _no_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
     def fail(*args: object, **kwargs: object) -> None:
         raise AssertionError("an episode was simulated before the input was checked")
 
-    monkeypatch.setattr(bench, "run_episode", fail)
-    monkeypatch.setattr(bench, "_preflight", fail)
+    monkeypatch.setattr(benchmark_episodes, "record_episode", fail)
+    monkeypatch.setattr(benchmark_run, "_preflight", fail)
 
 
 def test_unknown_controller_or_scenario_lists_the_valid_names(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     _no_simulation(monkeypatch)
-    with pytest.raises(BenchError, match="unknown controller 'pid'") as info:
-        bench.run_benchmark(_tiny(tmp_path, controllers=("pd", "pid")))
+    with pytest.raises(BenchmarkError, match="unknown controller 'pid'") as info:
+        benchmark.run_benchmark(_tiny(tmp_path, controllers=("pd", "pid")))
     for name in ("pd", "place", "lqr", "ppo", "policy file"):
         assert name in str(info.value)
-    with pytest.raises(BenchError, match="unknown scenario") as info:
-        bench.run_benchmark(_tiny(tmp_path, scenarios=("square", "triangle")))
-    assert all(name in str(info.value) for name in bench.SCENARIO_NAMES)
-    with pytest.raises(BenchError, match="neither a known controller nor an existing policy"):
-        bench.run_benchmark(_tiny(tmp_path, controllers=("runs/none/best_model.zip",)))
-    with pytest.raises(BenchError, match="--jobs"):
-        bench.run_benchmark(_tiny(tmp_path, jobs=0))
+    with pytest.raises(BenchmarkError, match="unknown scenario") as info:
+        benchmark.run_benchmark(_tiny(tmp_path, scenarios=("square", "triangle")))
+    assert all(name in str(info.value) for name in benchmark.SCENARIO_NAMES)
+    with pytest.raises(BenchmarkError, match="neither a known controller nor an existing policy"):
+        benchmark.run_benchmark(_tiny(tmp_path, controllers=("runs/none/best_model.zip",)))
+    with pytest.raises(BenchmarkError, match="--jobs"):
+        benchmark.run_benchmark(_tiny(tmp_path, jobs=0))
     assert not (tmp_path / ".cache").exists()  # nothing was even created
 
 
@@ -385,9 +394,9 @@ def test_unwritable_out_fails_before_any_simulation(
     _no_simulation(monkeypatch)
     blocker = tmp_path / "a_file"
     blocker.write_text("not a directory", encoding="utf-8")
-    with pytest.raises(BenchError, match="--out .* is not a writable directory"):
-        bench.run_benchmark(_tiny(blocker / "results"))
-    status = bench.main(["--controllers", "pd", "--out", str(blocker / "results")])
+    with pytest.raises(BenchmarkError, match="--out .* is not a writable directory"):
+        benchmark.run_benchmark(_tiny(blocker / "results"))
+    status = benchmark.main(["--controllers", "pd", "--out", str(blocker / "results")])
     assert status == 2
     assert "not a writable directory" in capsys.readouterr().err
 
@@ -399,18 +408,18 @@ def test_missing_ppo_policy_fails_early_saying_how_to_make_it(
 
     _no_simulation(monkeypatch)
     monkeypatch.setattr(controllers.ppo, "default_policy_path", lambda: tmp_path / "none.zip")
-    with pytest.raises(BenchError, match="ballbeam train --export") as info:
-        bench.run_benchmark(_tiny(tmp_path / "out", controllers=("pd", "ppo")))
+    with pytest.raises(BenchmarkError, match="ballbeam train --export") as info:
+        benchmark.run_benchmark(_tiny(tmp_path / "out", controllers=("pd", "ppo")))
     assert "--controllers pd" in str(info.value)
     assert not (tmp_path / "out").exists()
 
 
 def test_command_line_entry_points(tmp_path: Path) -> None:
-    from ballbeam_env import cli
+    from ballbeam_apps import cli
 
     assert cli.main(["bench", "--controllers", "pd,nope", "--out", str(tmp_path)]) == 2
     listing = subprocess.run(
-        [sys.executable, "-m", "ballbeam_env.bench", "--list"],
+        [sys.executable, "-m", "ballbeam_apps.benchmark", "--list"],
         capture_output=True,
         text=True,
         check=True,
@@ -418,5 +427,5 @@ def test_command_line_entry_points(tmp_path: Path) -> None:
         timeout=60,
         cwd=tmp_path,
     ).stdout
-    assert all(name in listing for name in bench.SCENARIO_NAMES)
+    assert all(name in listing for name in benchmark.SCENARIO_NAMES)
     assert "pd" in listing and "lqr" in listing

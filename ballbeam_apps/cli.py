@@ -1,8 +1,8 @@
 """The ``ballbeam`` command: ``bench``, ``train`` and ``perf``.
 
-``ballbeam bench ...`` runs the benchmark (:mod:`ballbeam_env.bench`); ``ballbeam train ...``
-and ``ballbeam perf ...`` hand every remaining argument to ``ballbeam_env.training.main`` and
-``ballbeam_env.perf.main``. Those are imported only when asked for, so that the benchmark does
+``ballbeam bench ...`` runs the benchmark (:mod:`ballbeam_apps.benchmark`); ``ballbeam train
+...`` and ``ballbeam perf ...`` hand every remaining argument to ``ballbeam_apps.training.main``
+and ``ballbeam_apps.perf.main``. Those are imported only when asked for, so that the benchmark does
 not pay for (or depend on) the training stack, and a missing one gives a clear message.
 """
 
@@ -15,9 +15,9 @@ from collections.abc import Callable, Sequence
 __all__ = ["main", "SUBCOMMANDS"]
 
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
-    "bench": ("ballbeam_env.bench", "compare controllers headless: tables, plots, videos"),
-    "train": ("ballbeam_env.training", "train a policy (PPO; options: `ballbeam train --help`)"),
-    "perf": ("ballbeam_env.perf", "measure the simulator's speed (`ballbeam perf --help`)"),
+    "bench": ("ballbeam_apps.benchmark", "compare controllers headless: tables, plots, videos"),
+    "train": ("ballbeam_apps.training", "train a policy (PPO; options: `ballbeam train --help`)"),
+    "perf": ("ballbeam_apps.perf", "measure the simulator's speed (`ballbeam perf --help`)"),
 }
 """Subcommand -> (module whose ``main(argv)`` runs it, one-line description)."""
 
@@ -37,7 +37,7 @@ def _load(name: str) -> Callable[[Sequence[str]], int | None]:
         if exc.name != module_name:  # the module exists; something it imports does not
             raise SystemExit(
                 f"ballbeam {name}: {module_name} needs {exc.name!r}, which is not installed "
-                f"({exc}); `pip install \"ballbeam[all]\"` installs the optional dependencies"
+                f'({exc}); `pip install "ballbeam[all]"` installs the optional dependencies'
             ) from exc
         raise SystemExit(
             f"ballbeam {name}: not available in this installation ({module_name} is missing)"
