@@ -16,8 +16,8 @@ __all__ = ["main", "SUBCOMMANDS"]
 
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("ballbeam_env.bench", "compare controllers headless: tables, plots, videos"),
-    "train": ("ballbeam_env.training", "train a policy (PPO; options: `ballbeam train --help`)"),
-    "perf": ("ballbeam_env.perf", "measure the simulator's speed (`ballbeam perf --help`)"),
+    "train": ("ballbeam_apps.training", "train a policy (PPO; options: `ballbeam train --help`)"),
+    "perf": ("ballbeam_apps.perf", "measure the simulator's speed (`ballbeam perf --help`)"),
 }
 """Subcommand -> (module whose ``main(argv)`` runs it, one-line description)."""
 

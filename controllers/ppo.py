@@ -2,7 +2,7 @@
 
 ``make_controller("ppo", env)`` loads the policy shipped in ``controllers/policies/``; a path
 (``make_controller("runs/x/best/best_model.zip", env)`` or ``make_controller("ppo", env,
-path=...)``) loads any checkpoint written by :mod:`ballbeam_env.training`.
+path=...)``) loads any checkpoint written by training (``ballbeam train``).
 
 A checkpoint is two files side by side:
 
@@ -44,6 +44,7 @@ __all__ = [
     "LearnedController",
     "ObsLayout",
     "ObservationHistory",
+    "algorithm_class",
     "card_path",
     "default_policy_path",
     "load_policy_card",
@@ -56,9 +57,9 @@ DEFAULT_POLICY = "ppo_ballbeam.zip"
 ALGORITHMS = ("ppo", "ppo_lstm", "sac")
 BASE_CONTROLLERS: tuple[str, ...] = ("pd", "lqr_bench", "lqr_fast")
 """A residual policy's base controllers, by their registered names (``make_controller``):
-``"pd"``: seed 1's firmware; ``"lqr_bench"``: seed 2's LQR with the bench retuning (an
-integrator on x; docs/controllers.md); ``"lqr_fast"``: the same with a reference model that it
-tracks (``tuning="fast"``, a two-degree-of-freedom design)."""
+``"pd"``: the firmware PD of Côrte Real (2021); ``"lqr_bench"``: the LQR of Nascimento (2021)
+retuned for the UFPA bench (an integrator on x; docs/controllers.md); ``"lqr_fast"``: the same
+with a reference model that it tracks (``tuning="fast"``, a two-degree-of-freedom design)."""
 
 
 @dataclass(frozen=True)
@@ -269,7 +270,8 @@ def load_policy_card(model_path: str | Path) -> dict[str, Any]:
     return card
 
 
-def _algorithm_class(algo: str) -> type:
+def algorithm_class(algo: str) -> type:
+    """The stable-baselines3 (or sb3-contrib) class of ``algo`` (one of ``ALGORITHMS``)."""
     if algo == "ppo_lstm":
         from sb3_contrib import RecurrentPPO
 
@@ -283,7 +285,7 @@ def _load_model(algo: str, path: Path) -> Any:
     import torch
 
     torch.set_num_threads(1)
-    cls = _algorithm_class(algo)
+    cls = algorithm_class(algo)
     # The schedules are pickled closures; they are not needed to act and may not unpickle
     # under another Python, so they are replaced.
     custom = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
@@ -373,7 +375,7 @@ class LearnedController(Controller):
         normalization: dict[str, Any],
         env: Any = None,
     ) -> LearnedController:
-        """Wrap an in-memory model (the training's evaluation callback uses this).
+        """Wrap an in-memory model (training evaluates its current model this way).
 
         ``env`` is needed for a residual policy (its base controller is built for it).
         """

@@ -16,8 +16,10 @@ import numpy as np
 import pytest
 
 import ballbeam_env  # noqa: F401 - registers the ids
-from ballbeam_env import training
+from ballbeam_apps import training
+from ballbeam_apps.training import compare, envs, evaluation
 from ballbeam_env.env import Randomization
+from ballbeam_env.rollout import run_episode
 from controllers import make_controller
 from controllers.ppo import (
     LearnedController,
@@ -205,18 +207,28 @@ def test_shipped_policy_is_small_and_documented() -> None:
     assert card["evaluation"]["ppo"]["square"]["lost"] is False
 
 
+class _Recorder:
+    """A controller that records what it saw and did (for a replay)."""
+
+    def __init__(self, ctrl: LearnedController) -> None:
+        self.ctrl = ctrl
+        self.observations: list[tuple[np.ndarray, dict]] = []
+        self.actions: list[np.ndarray] = []
+
+    def reset(self) -> None:
+        self.ctrl.reset()
+
+    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        a = self.ctrl.act(obs, info)
+        self.observations.append((obs.copy(), dict(info)))
+        self.actions.append(a.copy())
+        return a
+
+
 def _rollout(ctrl: LearnedController, env: gym.Env, steps: int) -> tuple[list, list]:
-    obs, info = env.reset(seed=5)
-    ctrl.reset()
-    observations, actions = [], []
-    for _ in range(steps):
-        a = ctrl.act(obs, info)
-        observations.append((obs.copy(), dict(info)))
-        actions.append(a.copy())
-        obs, _, terminated, truncated, info = env.step(a)
-        if terminated or truncated:
-            break
-    return observations, actions
+    recorder = _Recorder(ctrl)
+    run_episode(env, recorder, seed=5, steps=steps)
+    return recorder.observations, recorder.actions
 
 
 def test_shipped_policy_acts_deterministically(env: gym.Env) -> None:
@@ -264,7 +276,7 @@ def test_memory_is_cleared_by_reset() -> None:
 
 def test_shipped_policy_keeps_the_ball_for_10_s_of_the_square_test() -> None:
     result = training.evaluate_controller(
-        make_controller_rebinding(), training.Scenario("square", "square", 1, seconds=10.0)
+        make_controller_rebinding(), training.EvalCase("square", "square", 1, seconds=10.0)
     )
     assert not result.lost
     assert result.seconds == pytest.approx(10.0)
@@ -272,13 +284,14 @@ def test_shipped_policy_keeps_the_ball_for_10_s_of_the_square_test() -> None:
 
 
 def test_shipped_policy_lands_the_square_steps_within_the_target() -> None:
-    """Issue 7 on seed 1's square test (reset seed 1, the evaluation's): the first three 350 mm
-    steps (at 10, 20 and 30 s) settle within 2 % in 1.5 s (measured 1.30, 1.32 and 1.42 s; all
-    five: 1.29-1.42 s) and over the 35 s the mean |e| is at least 25 % below the PD's."""
-    scenario = training.Scenario("square", "square", 1, seconds=35.0)
+    """Issue 7 on the square test of Côrte Real (2021) (reset seed 1, the evaluation's): the
+    first three 350 mm steps (at 10, 20 and 30 s) settle within 2 % in 1.5 s (measured 1.30,
+    1.32 and 1.42 s; all five: 1.29-1.42 s) and over the 35 s the mean |e| is at least 25 %
+    below the PD's."""
+    scenario = training.EvalCase("square", "square", 1, seconds=35.0)
     ppo = training.evaluate_controller(make_controller_rebinding(), scenario)
     pd = training.evaluate_controller(
-        training._Rebinding(lambda e: make_controller("pd", e)), scenario
+        evaluation.Rebinding(lambda e: make_controller("pd", e)), scenario
     )
     assert not ppo.lost and not pd.lost
     big = [st for st in ppo.steps if abs(st["size"]) > 0.3]
@@ -288,8 +301,8 @@ def test_shipped_policy_lands_the_square_steps_within_the_target() -> None:
     assert ppo.mean_abs_error <= 0.75 * pd.mean_abs_error
 
 
-def make_controller_rebinding() -> training._Rebinding:
-    return training._Rebinding(lambda e: make_controller("ppo", e))
+def make_controller_rebinding() -> evaluation.Rebinding:
+    return evaluation.Rebinding(lambda e: make_controller("ppo", e))
 
 
 def test_controller_accepts_path_keyword(env: gym.Env, shipped: Path) -> None:
@@ -375,8 +388,8 @@ def test_an_unknown_residual_base_is_refused_naming_the_choices() -> None:
 
 def test_env_kwargs_take_the_randomization_as_a_mapping() -> None:
     # The yml (or --set env_kwargs.randomization.recalibrate_sensors=false) can describe the
-    # randomised benches; e.g. the shipped policy was trained on miscalibrated ones.
-    kwargs = training._env_kwargs(
+    # randomised benches, e.g. miscalibrated ones.
+    kwargs = envs.env_kwargs(
         {"randomize": True, "randomization": {"recalibrate_sensors": False, "deadband_us": [7, 9]}}
     )
     r = kwargs["randomization"]
@@ -389,21 +402,21 @@ def test_env_kwargs_take_the_randomization_as_a_mapping() -> None:
     assert 7 <= info["randomization"]["deadband_us"] <= 9
     env.close()
     with pytest.raises(ValueError, match="unknown field.*'gain'"):
-        training._env_kwargs({"randomization": {"gain": 1.0}})
+        envs.env_kwargs({"randomization": {"gain": 1.0}})
 
 
 def test_the_callback_selects_on_randomised_benches_apart_from_the_held_out_ones() -> None:
-    scenarios = training.selection_scenarios(3)
-    assert scenarios[:3] == training.EVAL_SCENARIOS
+    scenarios = training.selection_cases(3)
+    assert scenarios[:3] == training.EVAL_CASES
     randomized = scenarios[3:]
     assert len(randomized) == 9 and all(s.randomize for s in randomized)
     seeds = {s.seed for s in randomized}
     assert seeds == {500, 501, 502}
     # train/evaluate.py's held-out benches (reset seeds 1000-1019, 2000-2019) are never used.
     assert not seeds & set(range(1000, 1020)) and not seeds & set(range(2000, 2020))
-    assert training.selection_scenarios(0) == training.EVAL_SCENARIOS
+    assert training.selection_cases(0) == training.EVAL_CASES
     with pytest.raises(ValueError, match="eval_randomized=-1"):
-        training.selection_scenarios(-1)
+        training.selection_cases(-1)
 
 
 def test_the_score_weighs_settling_by_eval_settle_weight() -> None:
@@ -421,27 +434,29 @@ def test_the_score_weighs_settling_by_eval_settle_weight() -> None:
     results = [result("square", 0.02, [1.0, 2.5, None]), result("sine", 0.04, [], lost=True)]
     ratios = (0.02 / 0.04 + 0.04 / 0.08) / 2
     excess = (0.0 + 1.0 / 5.0 + 3.5 / 5.0) / 3  # 1.0 s settles in time; None counts 5 s
-    assert training._score(results, reference) == pytest.approx(ratios + 1 + 0.5 * excess)
-    assert training._score(results, reference, 2.0) == pytest.approx(ratios + 1 + 2.0 * excess)
-    assert training.DEFAULT_SETTLE_WEIGHT == 0.5
+    assert evaluation.score(results, reference) == pytest.approx(ratios + 1 + 0.5 * excess)
+    assert evaluation.score(results, reference, 2.0) == pytest.approx(ratios + 1 + 2.0 * excess)
+    assert evaluation.DEFAULT_SETTLE_WEIGHT == 0.5
     # eval_settle_scope="nominal": a randomised episode's steps do not count toward settling.
     randomised = dataclasses.replace(result("square", 0.02, [None, None]), randomize=True)
     reference_r = {**reference}
     both = [*results, randomised]
     ratios_r = (0.02 / 0.04 + 0.04 / 0.08 + 0.02 / 0.04) / 3
     excess_all = (0.0 + 1.0 / 5.0 + 3.5 / 5.0 + 3.5 / 5.0 + 3.5 / 5.0) / 5
-    assert training._score(both, reference_r, 2.0) == pytest.approx(ratios_r + 1 + 2.0 * excess_all)
-    assert training._score(both, reference_r, 2.0, "nominal") == pytest.approx(
+    assert evaluation.score(both, reference_r, 2.0) == pytest.approx(
+        ratios_r + 1 + 2.0 * excess_all
+    )
+    assert evaluation.score(both, reference_r, 2.0, "nominal") == pytest.approx(
         ratios_r + 1 + 2.0 * excess
     )
     with pytest.raises(ValueError, match="eval_settle_scope"):
-        training._score(results, reference, 2.0, "square")
+        evaluation.score(results, reference, 2.0, "square")
 
 
 def test_evaluate_takes_a_residual_base_by_name(tmp_path: Path) -> None:
     """``train/evaluate.py --controllers lqr_fast``: the base controllers by their layout names."""
     env = gym.make("BallBeam-v0")
-    ctrl = training._controller_factory("lqr_fast")(env)
+    ctrl = compare.controller_factory("lqr_fast")(env)
     assert (ctrl.method, ctrl.tuning) == ("lqr", "fast") and ctrl.K_ref is not None
     out = tmp_path / "eval.json"
     args = ["--controllers", "lqr_fast,pd", "--scenarios", "square", "--seconds", "1"]

@@ -1,7 +1,7 @@
 """Sample efficiency of training runs: ``python train/sample_efficiency.py RUN_DIR [RUN_DIR ...]``.
 
 Reads each run's ``eval.csv`` (written by the evaluation callback of
-:func:`ballbeam_env.training.main`) and ``config.json`` and prints a markdown table: for every
+:func:`ballbeam_apps.training.main`) and ``config.json`` and prints a markdown table: for every
 evaluation, the environment steps, the wall time, the steps per second, the score (mean of the
 three scenarios' mean |x − x_ref| relative to the PD's, +1 per lost ball; lower is better,
 1 = the PD) and the three mean errors in mm. The PD's own errors head the table.

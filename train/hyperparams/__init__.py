@@ -1,4 +1,4 @@
 """Hyperparameters of the learned policies (rl-baselines3-zoo style yml, keyed by env id).
 
-The checkout's ``train/hyperparams`` ships as the resource package ``ballbeam_env.hyperparams``.
+This folder ships as the resource package ``ballbeam_apps.training.hyperparams``.
 """

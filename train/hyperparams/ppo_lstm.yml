@@ -1,6 +1,5 @@
-# RecurrentPPO (sb3-contrib) on BallBeam-v0: an LSTM instead of the frame stack, for the
-# stack-vs-recurrent comparison in docs/learning.md (same run keys, reward and references as
-# ppo.yml; frame_stack 1 = the current observation only, the LSTM keeps the past).
+# RecurrentPPO (sb3-contrib) on BallBeam-v0: an LSTM instead of the frame stack (frame_stack 1:
+# the current observation only). Run keys as in ppo.yml.
 BallBeam-v0:
   n_envs: 4
   n_timesteps: !!float 8e5

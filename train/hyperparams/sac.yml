@@ -1,6 +1,5 @@
-# SAC on BallBeam-v0 with PPO's frame stack, reward and references, for the sample-efficiency
-# comparison in docs/learning.md (same run keys as ppo.yml; everything else goes to
-# stable_baselines3.SAC). One gradient step per environment step: ~5x fewer steps/s than PPO.
+# SAC on BallBeam-v0 with PPO's frame stack, reward and references. Run keys as in ppo.yml;
+# everything else goes to stable_baselines3.SAC. One gradient step per env step.
 BallBeam-v0:
   n_envs: 2
   n_timesteps: !!float 2e5

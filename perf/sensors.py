@@ -1,10 +1,10 @@
 """Cost of the sensor model: µs per ``SensorPair.adc_windows`` call (and of the firmware blocks).
 
-A later issue wants the whole environment step ≥ 165× real time on one core (≤ 121 µs per
-20 ms step), so one ``adc_windows`` call should cost a few tens of µs. Not a test: timings
+The whole environment step's target is ≥ 165× real time on one core (≤ 121 µs per 20 ms
+step), so one ``adc_windows`` call should cost a few tens of µs. Not a test: timings
 depend on the machine and its load. Usage::
 
-    python benchmarks/bench_sensors.py [--calls 20000] [--repeats 5]
+    python perf/sensors.py [--calls 20000] [--repeats 5]
 """
 
 from __future__ import annotations

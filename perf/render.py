@@ -1,14 +1,14 @@
 """Offscreen rendering speed: frames/s at 640 × 480 (OSMesa when headless), overlay and mp4 cost.
 
-Run: ``python benchmarks/bench_render.py [--frames N] [--repeats R] [--camera front]
+Run: ``python perf/render.py [--frames N] [--repeats R] [--camera front]
 [--scene PATH]``. Prints one table: the ``FrameRenderer`` alone, with the reference marker,
 with the text overlay, the overlay and the side-by-side composition alone, the mp4 encode cost
 per frame (``VideoWriter``, libx264 ``veryfast``), and the whole pipeline render + overlay +
 encode. Each case runs R times over N frames of a moving bench (beam tilting, ball rolling);
 the table gives the best run (what the machine can do) and the median (what it did, on cores
 shared with other work). ``--scene`` measures another copy of the scene XML (e.g. one with
-changed visual settings); give it twice, e.g. ``--scene packaged --scene /tmp/x/scene.xml``,
-to compare two scenes under the same load. A benchmark, not a test: it asserts nothing.
+changed visual settings); give it twice, e.g. ``--scene packaged --scene my_scene.xml``,
+to compare two scenes under the same load. A measurement, not a test: it asserts nothing.
 
 llvmpipe (OSMesa's rasteriser) uses one thread per core unless ``LP_NUM_THREADS`` says
 otherwise; set it in the environment before running to compare.

@@ -1,13 +1,13 @@
 """Cost of the GS-5515MG servo model per physics step, against raw ``mj_step``.
 
-Run: ``python benchmarks/bench_servo.py [--seconds S]``. For the same model and the same
+Run: ``python perf/servo.py [--seconds S]``. For the same model and the same
 command sequence (one command per 20 ms frame), it times
 
 * raw: the servo's gains in the model, callbacks suspended, ``ctrl`` written once per frame;
 * servo: the full ServoModel (frame hold, resolution, dead band, slew in the control callback).
 
 Two command sequences: holding level, and a 15° sine that keeps the servo slewing. It prints
-µs per physics step and the overhead. A benchmark, not a test: it asserts nothing.
+µs per physics step and the overhead. A measurement, not a test: it asserts nothing.
 """
 
 from __future__ import annotations

@@ -10,9 +10,9 @@ Measures, on this machine:
 * offscreen render frames/s at 640 × 480 (OSMesa when there is no display);
 * PPO training throughput with stable-baselines3 (environment and learner), if installed.
 
-It prints a table with the ratios against the targets of the speed issue: an environment step
+It prints a table with the ratios against the speed targets: an environment step
 at most 2 × the raw physics, at least 165 × real time on one core, and 2 processes at least
-1.7 × one. A benchmark, not a test: it asserts nothing.
+1.7 × one. A measurement, not a test: it asserts nothing.
 
 Run: ``ballbeam perf [--seconds S] [--skip-render] [--skip-ppo]``.
 """
@@ -25,7 +25,9 @@ import os
 import time
 from collections.abc import Callable
 
-# Being a submodule, this runs after ballbeam_env/__init__.py: MUJOCO_GL is already chosen.
+import ballbeam_env  # noqa: F401 - chooses MUJOCO_GL, which mujoco reads when it is imported
+
+# isort: split
 import mujoco
 import numpy as np
 
@@ -201,7 +203,7 @@ def measure_render(frames: int) -> float | None:
             env.render()
         elapsed = time.perf_counter() - start
         env.close()
-    except Exception as error:  # noqa: BLE001 - report, do not crash the whole benchmark
+    except Exception as error:  # noqa: BLE001 - report, do not end the whole measurement
         print(f"render: unavailable ({type(error).__name__}: {error})")
         return None
     return frames / elapsed

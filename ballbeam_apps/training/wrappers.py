@@ -1,0 +1,132 @@
+"""The training environment's wrappers: the frame stack (plain or residual) and the reward.
+
+:class:`HistoryWrapper` builds its input with :class:`controllers.ppo.ObservationHistory`, the
+code the deployed controller runs, so training and deployment see the same input;
+:class:`TrainingRewardWrapper` is an optional reward aligned with the evaluation's error.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from controllers.ppo import ObservationHistory, ObsLayout
+
+__all__ = ["HistoryWrapper", "TrainingRewardWrapper"]
+
+
+class HistoryWrapper(gym.Wrapper):
+    """Give a policy the last ``n_stack`` observations and actions (a frame stack).
+
+    The stack is built by :class:`controllers.ppo.ObservationHistory`, the code the deployed
+    controller uses, so training and deployment see the same input. With ``base`` (e.g.
+    ``"pd"``, the firmware PD of Côrte Real (2021)) the policy is a *residual* on that
+    controller: each frame also holds the base's action for it, and the environment receives
+    ``clip(a_base + residual_scale · a, ±1)`` (:meth:`controllers.ppo.ObsLayout.apply`, as
+    deployed). The base is rebuilt for each episode's plant, as the evaluation builds it.
+    """
+
+    def __init__(
+        self, env: gym.Env, n_stack: int, base: str | None = None, residual_scale: float = 0.0
+    ) -> None:
+        super().__init__(env)
+        self.layout = ObsLayout.for_env(env, n_stack, base, residual_scale)
+        self.history = ObservationHistory(self.layout)
+        self.observation_space = gym.spaces.Box(
+            -np.inf, np.inf, shape=(self.layout.size,), dtype=np.float32
+        )
+        self._base: Any = None
+        self._base_action: float | None = None
+
+    def _base_act(self, obs: np.ndarray, info: dict) -> float | None:
+        if self._base is None:
+            return None
+        return float(np.asarray(self._base.act(obs, info), dtype=np.float64).reshape(-1)[0])
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict]:
+        obs, info = self.env.reset(**kwargs)
+        self.history.reset()
+        self._base = self.layout.make_base(self.env)
+        self._base_action = self._base_act(obs, info)
+        return self.history.push(obs, 0.0, self._base_action), info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        value = self.layout.apply(
+            self._base_action, float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
+        )
+        applied = np.array([value], dtype=np.float32)
+        obs, reward, terminated, truncated, info = self.env.step(applied)
+        self._base_action = self._base_act(obs, info)
+        return self.history.push(obs, value, self._base_action), reward, terminated, truncated, info
+
+
+class TrainingRewardWrapper(gym.Wrapper):
+    """A training reward aligned with the evaluation's mean |x − x_ref| (optional).
+
+    ``tracking · (1 − min(|e|/scale, 1)) + precise · exp(−|e|/precise_scale)
+    + tilt · (1 − a²) + smooth · (1 − (Δa/2)²)``, and ``− terminal`` once when the ball is
+    lost (the episode terminates). The environment's own tracking term is a
+    Gaussian of 5 mm + 100 mm: nearly flat beyond ~150 mm, so the first half of a 350 mm step
+    earns almost nothing either way; a linear term rewards every millimetre gained, and the
+    optional sharp term (``precise``, e.g. 0.2 over 20 mm) pays for squeezing the limit cycle
+    that backlash and deadband cause near the target. The evaluation never sees this reward.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+    tracking : float
+        Weight of the linear tracking term.
+    scale : float
+        Error (m) at which the linear term reaches 0.
+    tilt, smooth : float
+        Weights of the tilt and command-change costs (as the environment's).
+    precise : float
+        Weight of the sharp term (0 = off).
+    precise_scale : float
+        Its e-folding error, m.
+    terminal : float
+        Penalty for losing the ball (0 = only the lost future reward).
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        tracking: float = 0.8,
+        scale: float = 0.2,
+        tilt: float = 0.1,
+        smooth: float = 0.1,
+        precise: float = 0.0,
+        precise_scale: float = 0.02,
+        terminal: float = 0.0,
+    ) -> None:
+        super().__init__(env)
+        if scale <= 0 or precise_scale <= 0:
+            raise ValueError(
+                f"TrainingRewardWrapper: scale={scale} and precise_scale={precise_scale} must "
+                "be > 0 (m)"
+            )
+        self.weights = (float(tracking), float(scale), float(tilt), float(smooth))
+        self.precise = (float(precise), float(precise_scale))
+        self.terminal = float(terminal)
+        self._last = 0.0
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict]:
+        self._last = 0.0
+        return self.env.reset(**kwargs)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        obs, _, terminated, truncated, info = self.env.step(action)
+        tracking, scale, tilt, smooth = self.weights
+        a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
+        error = abs(info["x"] - info["x_ref"])
+        reward = tracking * (1.0 - min(error / scale, 1.0))
+        if self.precise[0]:
+            reward += self.precise[0] * math.exp(-error / self.precise[1])
+        reward += tilt * (1.0 - a * a) + smooth * (1.0 - (0.5 * (a - self._last)) ** 2)
+        if terminated:
+            reward -= self.terminal
+        self._last = a
+        return obs, reward, terminated, truncated, info
