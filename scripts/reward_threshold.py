@@ -14,6 +14,7 @@ import gymnasium as gym
 import numpy as np
 
 import ballbeam_env  # noqa: F401 - registers the ids
+from ballbeam_env.rollout import run_episode
 from controllers import make_controller
 
 
@@ -25,20 +26,15 @@ def main(argv: list[str] | None = None) -> None:
     controller = make_controller("pd", env)
     returns, lengths = [], []
     for seed in range(args.episodes):
-        obs, info = env.reset(seed=seed)
-        controller.reset()
-        total, steps, done = 0.0, 0, False
-        while not done:
-            obs, reward, terminated, truncated, info = env.step(controller.act(obs, info))
-            total += reward
-            steps += 1
-            done = terminated or truncated
-        returns.append(total)
-        lengths.append(steps)
+        rollout = run_episode(env, controller, seed=seed)
+        returns.append(sum(rollout["reward"].tolist()))  # summed in step order
+        lengths.append(rollout.steps)
     r = np.array(returns)
-    print(f"PD return over {args.episodes} episodes: mean {r.mean():.1f}, std {r.std():.1f}, "
-          f"min {r.min():.1f}, max {r.max():.1f}; steps {np.mean(lengths):.0f} "
-          f"(max {env.spec.max_episode_steps}); per step {r.mean() / np.mean(lengths):.3f}")
+    print(
+        f"PD return over {args.episodes} episodes: mean {r.mean():.1f}, std {r.std():.1f}, "
+        f"min {r.min():.1f}, max {r.max():.1f}; steps {np.mean(lengths):.0f} "
+        f"(max {env.spec.max_episode_steps}); per step {r.mean() / np.mean(lengths):.3f}"
+    )
     print(f"threshold (mean rounded down to 10): {10 * np.floor(r.mean() / 10):.0f}")
 
 
