@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# The Debian packages the project needs: libosmesa6 (headless OpenGL for the videos and the
+# rendering tests). Installs the missing ones when run as root with apt-get; otherwise prints
+# the command to run and exits 1 if any is missing.
+set -euo pipefail
+PACKAGES=(libosmesa6)
+if ! command -v dpkg-query >/dev/null; then
+    echo "not a Debian system: install OSMesa yourself for headless videos" >&2
+    exit 0
+fi
+missing=()
+for pkg in "${PACKAGES[@]}"; do
+    dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" \
+        || missing+=("$pkg")
+done
+if [ ${#missing[@]} -eq 0 ]; then
+    exit 0
+fi
+if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    echo "installing system packages: ${missing[*]}"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >/dev/null
+else
+    echo "missing system packages: ${missing[*]}; run: sudo apt-get install -y ${missing[*]}" >&2
+    exit 1
+fi
