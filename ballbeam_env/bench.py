@@ -437,7 +437,7 @@ def _is_policy_path(spec: str) -> bool:
     )
 
 
-_OPTIONAL_CONTROLLER_MODULES = ("controllers.bench_state_feedback", "controllers.ppo")
+_OPTIONAL_CONTROLLER_MODULES = ("controllers.state_feedback", "controllers.ppo")
 _IMPORT_ERRORS: dict[str, str] = {}
 
 

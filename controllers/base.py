@@ -80,7 +80,7 @@ def _load_builtin() -> None:
     # Importing the modules registers their controllers; done lazily so that importing
     # ``controllers`` stays cheap (no torch unless the PPO controller is asked for).
     from controllers import (  # noqa: F401
-        bench_state_feedback,
         pd_predictor,
         ppo,  # imports torch only when a policy is loaded
+        state_feedback,
     )

@@ -1,8 +1,9 @@
 """Each Sharp unit's update clock, found from the frames in which its reading changed.
 
 A GP2Y0A21YK0F holds its output between updates, one every P ≈ 38 ms on its own oscillator
-(seed 1 §2.3.2.2.3; datasheet 38.3 ± 9.6 ms), and each update shows the distance measured over
-the LED burst that followed the previous one (datasheet timing chart, seed 1 Fig. 13). The
+(Côrte Real (2021) §2.3.2.2.3; datasheet 38.3 ± 9.6 ms), and each update shows the distance
+measured over the LED burst that followed the previous one (datasheet timing chart, Côrte Real
+(2021) Fig. 13). The
 firmware samples at the start of every 20 ms frame, so a reading is 0–P older than its update,
 plus the update's own age: P less the burst's centre. A controller that assumes the mean age
 misplaces a ball moving at 1 m/s by up to ±20 mm.
@@ -174,7 +175,7 @@ class UpdateClock:
         # An update within the spread of t is numbered by the clocks' centre: it may be one period
         # off on that frame (a reading then looks one period too old or too new). Answering None
         # instead, and leaving such frames uncorrected, settled worse (2.2-2.8 s against 1.5-1.7 s
-        # worst case on seed 1's square test): the reading then jumps between two ages.
+        # worst case on Côrte Real (2021)'s square test): the reading then jumps between two ages.
         if np.ptp(u) > spread_max_s or np.ptp(p) > period_spread_max_s:
             return None
         return float(u.mean()), float(p.mean())

@@ -1,11 +1,12 @@
-"""The classical controllers on ``BallBeam-v0`` (issue 6): seed 1's square test, the designs.
+"""The classical controllers on ``BallBeam-v0``: Côrte Real (2021)'s square test, the designs.
 
-- Closed loop: seed 1 §5.2's square test (period 20 s, amplitude 175 mm) on the full bench for
-  60 s: ``pd``, ``place`` and ``lqr`` (seed tunings, and the bench retuning) keep the ball on
+- Closed loop: Côrte Real (2021) §5.2's square test (period 20 s, amplitude 175 mm) on the full
+  bench for 60 s: ``pd``, ``place`` and ``lqr`` (the sources' tunings, and the bench retuning)
+  keep the ball on
   the beam and track it about as well as their own linear design promises.
 - The gains and eigenvalues the bench controllers use are what the design functions give
   (python-control), and in the limit of a fast servo and fine sampling the LQR's mapping of
-  seed 2's weights gives seed 2's own eigenvalues.
+  Nascimento (2021)'s weights gives Nascimento (2021)'s own eigenvalues.
 - The estimators converge on a held beam.
 - Bad input raises ``ValueError`` naming the parameter.
 """
@@ -22,32 +23,31 @@ import numpy as np
 import pytest
 
 import ballbeam_env  # noqa: F401 - registers BallBeam-v0
+from ballbeam_apps.reports.closed_loop import held_beam_errors, run_square
 from controllers import make_controller
-from controllers.bench_state_feedback import (
+from controllers.state_feedback import (
+    NASCIMENTO_DESIGNS,
+    NASCIMENTO_OBSERVER_POLES,
     TUNINGS,
     BenchStateFeedback,
     bench_model,
     design_model,
-    observer_model,
-    servo_time_constant,
-)
-from controllers.state_feedback import (
-    SEED2_DESIGNS,
-    SEED2_OBSERVER_POLES,
     dlqr_gain,
     linear_model,
     lqr_gain,
     observer_gain,
+    observer_model,
     place_gain,
+    servo_time_constant,
 )
 
-AMPLITUDE, PERIOD = 0.175, 20.0  # seed 1 §5.2, Fig. 42
+AMPLITUDE, PERIOD = 0.175, 20.0  # Côrte Real (2021) §5.2, Fig. 42
 SQUARE = {"reference": "square", "reference_kwargs": {"amplitude": AMPLITUDE, "period": PERIOD}}
 DURATION = 60.0
 STEP = 2.0 * AMPLITUDE  # every set-point change of the square wave, m
 
-SEED_PLACE_POLES = (-4.5 + 1j, -4.5 - 1j, -6 + 2j, -6 - 2j)  # seed 2 §5.2, third set
-SEED_Q, SEED_R = (1.0, 0.0, 1.0, 0.0), 0.002  # seed 2 Table 3, first row
+PAPER_PLACE_POLES = (-4.5 + 1j, -4.5 - 1j, -6 + 2j, -6 - 2j)  # Nascimento (2021) §5.2, third set
+PAPER_Q, PAPER_R = (1.0, 0.0, 1.0, 0.0), 0.002  # Nascimento (2021) Table 3, first row
 
 CASES = [
     ("pd", {}),
@@ -58,41 +58,29 @@ CASES = [
     ("lqr", {"tuning": "fast"}),
 ]
 _RUNS: dict[tuple[str, str, int, str], dict[str, Any]] = {}
+_PLANT = gymnasium.make("BallBeam-v0").unwrapped  # the full bench: frame and sensed travel
 
 
 def _square_run(
     name: str, kwargs: dict[str, Any], seed: int = 0, env_kwargs: dict[str, Any] | None = None
 ) -> dict[str, Any]:
-    """One 60 s square test, on the full bench unless ``env_kwargs`` say otherwise (cached:
-    several tests read the same run)."""
+    """One 60 s square test, on the full bench unless ``env_kwargs`` say otherwise, stopped at a
+    lost ball (cached: several tests read the same run)."""
     env_kwargs = env_kwargs or {}
     key = (name, repr(sorted(kwargs.items())), seed, repr(sorted(env_kwargs.items())))
     if key in _RUNS:
         return _RUNS[key]
-    env = gymnasium.make("BallBeam-v0", max_episode_steps=3000, **SQUARE, **env_kwargs)
-    n = int(round(DURATION / env.unwrapped.dt))
-    ctrl = make_controller(name, env, **kwargs)
-    obs, info = env.reset(seed=seed)
-    ctrl.reset()
-    x0 = float(info["x"])
-    t, x, x_ref, ended = [], [], [], None
-    for _ in range(n):
-        action = ctrl.act(obs, info)
-        x_ref.append(float(info["x_ref"]))
-        obs, _, terminated, truncated, info = env.step(action)
-        t.append(float(info["t"]))
-        x.append(float(info["x"]))
-        if terminated or truncated:
-            ended = info.get("termination", info.get("truncation"))
-            break
+    r = run_square(
+        name, duration=DURATION, seed=seed, env_kwargs=env_kwargs, max_restarts=0, **kwargs
+    )
     run = {
-        "t": np.asarray(t),
-        "x": np.asarray(x),
-        "x_ref": np.asarray(x_ref),
-        "x_design": ctrl.linear_response(np.asarray(x_ref), x0),
-        "ended": ended,
-        "n": n,
-        "travel": env.unwrapped.physics.params.sensed_travel,
+        "t": r.t,
+        "x": r.x,
+        "x_ref": r.x_ref,
+        "x_design": r.x_design,
+        "ended": r.terminations[0] if r.losses else None,
+        "n": int(round(DURATION / _PLANT.dt)),
+        "travel": _PLANT.physics.params.sensed_travel,
     }
     _RUNS[key] = run
     return run
@@ -100,11 +88,11 @@ def _square_run(
 
 def _ids(case: tuple[str, dict[str, Any]]) -> str:
     name, kw = case
-    return f"{name}-{kw.get('tuning', 'seed')}"
+    return f"{name}-{kw.get('tuning', 'paper')}"
 
 
 # --------------------------------------------------------------------------------------------
-# Seed 1's square test
+# Côrte Real (2021)'s square test
 # --------------------------------------------------------------------------------------------
 
 
@@ -120,7 +108,7 @@ def _holds(x_ref: np.ndarray, min_frames: int = 50) -> list[slice]:
     ]
 
 
-def test_square_test_is_seed1s() -> None:
+def test_square_test_is_corte_reals() -> None:
     """The environment's ``"square"`` with these kwargs is Fig. 42's: ±175 mm, 20 s."""
     run = _square_run("pd", {})
     dt = float(np.median(np.diff(run["t"])))
@@ -137,7 +125,7 @@ def test_square_test_is_seed1s() -> None:
 
 @pytest.mark.parametrize("case", CASES, ids=_ids)
 def test_square_keeps_the_ball_on_the_beam(case: tuple[str, dict[str, Any]]) -> None:
-    """60 s of seed 1's square test on the full bench: the episode never ends early."""
+    """60 s of Côrte Real (2021)'s square test on the full bench: the episode never ends early."""
     run = _square_run(*case)
     assert run["ended"] is None, f"episode ended: {run['ended']}"
     assert run["x"].size == run["n"]
@@ -148,7 +136,8 @@ def test_square_keeps_the_ball_on_the_beam(case: tuple[str, dict[str, Any]]) -> 
 def test_square_tracks_like_its_design(case: tuple[str, dict[str, Any]]) -> None:
     """Mean |e| within 1.5× the controller's own linear design on the same test.
 
-    The design (``linear_response``: seed 1's G_mf for ``pd``, the sampled design model with a
+    The design (``linear_response``: Côrte Real (2021)'s G_mf for ``pd``, the sampled design model
+    with a
     perfect estimate for ``place``/``lqr``) has no sensor delay, quantisation, gear play or
     dead band; on the simulated bench these cost 1–34 % more error (IAE 1.02–1.34 × the
     design's over seeds 0–2, ``scripts/closed_loop_report.py``), so 1.5× leaves room without
@@ -166,7 +155,8 @@ def test_square_tracks_like_its_design(case: tuple[str, dict[str, Any]]) -> None
 def test_square_settles_on_every_hold(case: tuple[str, dict[str, Any]]) -> None:
     """In the second half of each 10 s hold the ball stays within 5 % of the step (17.5 mm).
 
-    5 % is the wide end of seed 2's settling band ("2 % to 5 %", §5.2). Every design settles
+    5 % is the wide end of Nascimento (2021)'s settling band ("2 % to 5 %", §5.2). Every design
+    settles
     into it within 3.5 s of a change (measured: pd 3.2–3.7 s, the others 1.4–3.6 s); what is
     left after 5 s is the limit cycle that dead band, gear play and 2.7 mm sensor codes
     allow (measured ≤ 12.3 mm for pd, ≤ 7 mm for the others).
@@ -189,13 +179,14 @@ def env() -> gymnasium.Env:
     return gymnasium.make("BallBeam-v0", **SQUARE)
 
 
-def test_seed_tuning_is_seed2s() -> None:
-    """Defaults: seed 2 §5.2's third pole set, Table 3's first row, §5.1's observer poles."""
-    seed = TUNINGS["seed"]
-    assert np.allclose(np.sort_complex(seed.poles), np.sort_complex(SEED_PLACE_POLES))
-    assert seed.q_diag == SEED_Q and seed.r == SEED_R
-    assert seed.observer_poles == (-8.0, -8.0, -10.0, -10.0) == SEED2_OBSERVER_POLES
-    assert seed.estimator == "observer"
+def test_paper_tuning_is_nascimentos() -> None:
+    """Defaults: Nascimento (2021) §5.2's third pole set, Table 3's first row, §5.1's observer
+    poles."""
+    paper = TUNINGS["paper"]
+    assert np.allclose(np.sort_complex(paper.poles), np.sort_complex(PAPER_PLACE_POLES))
+    assert paper.q_diag == PAPER_Q and paper.r == PAPER_R
+    assert paper.observer_poles == (-8.0, -8.0, -10.0, -10.0) == NASCIMENTO_OBSERVER_POLES
+    assert paper.estimator == "observer"
     bench = TUNINGS["bench"]  # the retuning: Table 2's first row and a Kalman filter
     assert bench.q_diag == (1.0, 0.0, 0.0, 0.0) and bench.r == 0.002
     assert bench.estimator == "kalman"
@@ -231,7 +222,7 @@ def test_place_gain_is_control_place(env: gymnasium.Env) -> None:
     m = bench_model(env)
     Phi, Gamma = design_model(m)  # noqa: N806
     assert np.array_equal(ctrl.Phi, Phi) and np.array_equal(ctrl.Gamma, Gamma)
-    requested = np.append(np.exp(np.asarray(SEED_PLACE_POLES) * m.T), math.exp(-m.T / m.tau))
+    requested = np.append(np.exp(np.asarray(PAPER_PLACE_POLES) * m.T), math.exp(-m.T / m.tau))
     assert np.allclose(np.sort_complex(ctrl.requested_poles), np.sort_complex(requested))
     assert np.allclose(ctrl.K, place_gain(Phi, Gamma, requested), rtol=1e-12, atol=0.0)
     K_ref = np.asarray(control.place(Phi, Gamma, requested))  # noqa: N806
@@ -239,7 +230,7 @@ def test_place_gain_is_control_place(env: gymnasium.Env) -> None:
     assert np.allclose(np.poly(ctrl.closed_loop_eigenvalues), np.poly(requested), atol=1e-9)
 
 
-@pytest.mark.parametrize("tuning", ["seed", "bench"])
+@pytest.mark.parametrize("tuning", ["paper", "bench"])
 def test_lqr_gain_is_control_dlqr(env: gymnasium.Env, tuning: str) -> None:
     ctrl = make_controller("lqr", env, tuning=tuning)
     t = TUNINGS[tuning]
@@ -255,13 +246,14 @@ def test_lqr_gain_is_control_dlqr(env: gymnasium.Env, tuning: str) -> None:
 
 
 @pytest.mark.parametrize(
-    "design", [d for d in SEED2_DESIGNS if d.method == "lqr"], ids=lambda d: d.key
+    "design", [d for d in NASCIMENTO_DESIGNS if d.method == "lqr"], ids=lambda d: d.key
 )
-def test_lqr_weights_map_onto_seed2s_chain(env: gymnasium.Env, design: Any) -> None:
-    """With a fast servo, fine sampling and no κ or droop, the bench's LQR is seed 2's.
+def test_lqr_weights_map_onto_nascimentos_chain(env: gymnasium.Env, design: Any) -> None:
+    """With a fast servo, fine sampling and no κ or droop, the bench's LQR is Nascimento (2021)'s.
 
-    Seed 2's (r, ṙ, α, α̇) weights sit on (x, ξ, θ_s, ω_c): as τ, T → 0 the design model
-    becomes seed 2's chain of integrators plus one fast servo mode, and the four slow
+    Nascimento (2021)'s (r, ṙ, α, α̇) weights sit on (x, ξ, θ_s, ω_c): as τ, T → 0 the design
+    model
+    becomes Nascimento (2021)'s chain of integrators plus one fast servo mode, and the four slow
     closed-loop poles (ln z / T) must be the continuous LQR's on the bench's K.
     """
     T = 1e-3  # noqa: N806
@@ -277,13 +269,13 @@ def test_lqr_weights_map_onto_seed2s_chain(env: gymnasium.Env, design: Any) -> N
 
 
 @pytest.mark.parametrize("obs_mode", ["sensor", "state"])
-def test_observer_gain_places_seed2s_poles(obs_mode: str) -> None:
+def test_observer_gain_places_nascimentos_poles(obs_mode: str) -> None:
     env = gymnasium.make("BallBeam-v0", obs_mode=obs_mode)
     ctrl = make_controller("place", env)
     m = ctrl.model
     Phi_a, _, C_a = observer_model(m)  # noqa: N806
     n_delay = Phi_a.shape[0] - 4
-    z_obs = np.concatenate([np.exp(np.asarray(SEED2_OBSERVER_POLES) * m.T), np.zeros(n_delay)])
+    z_obs = np.concatenate([np.exp(np.asarray(NASCIMENTO_OBSERVER_POLES) * m.T), np.zeros(n_delay)])
     assert np.allclose(ctrl.requested_observer_poles, z_obs)
     C_err = C_a @ Phi_a if m.delay == 0 else C_a  # current vs prediction form  # noqa: N806
     assert np.allclose(ctrl.L, observer_gain(Phi_a, C_err, z_obs), rtol=1e-12, atol=0.0)
@@ -313,42 +305,19 @@ def test_kalman_gain_is_control_dlqe(env: gymnasium.Env) -> None:
 
 
 def _held_beam(sensor: str, tuning: str, tilt_deg: float, start_frame: int, seed: int = 0):
-    """Hold the beam at ``tilt_deg`` with the ball from −180 mm; estimate from ``start_frame``.
-
-    The ideal servo holds the commanded angle exactly: on the GS-5515MG a held command does
-    not hold the beam (the gear play changes flank as the ball crosses the middle, the droop
-    follows the ball), so the true angle the estimate is judged against would be unknown.
-    The estimator starts with the ball already rolling, i.e. with a velocity error.
-    """
-    env = gymnasium.make(
-        "BallBeam-v0", servo="ideal", sensor=sensor, reference="constant", reset_noise_scale=0.0
-    )
-    plant = env.unwrapped
-    ctrl = make_controller("place", env, tuning=tuning)
-    env.reset(seed=seed)
-    plant.physics.place_ball(-0.18)
-    theta = math.radians(tilt_deg)
-    action = np.array([theta / plant.command_limit], dtype=np.float32)
-    ex, ev, delta = [], [], []
-    for k in range(200):
-        obs, _, terminated, _, info = env.step(action)
-        if terminated:
-            break
-        if k < start_frame:
-            continue
-        w = ctrl.observe(obs, theta)
-        assert w is not None
-        ex.append(w[0] - info["x"])
-        ev.append(w[1] - plant.physics.ball_velocity())  # θ̇ = 0: ξ = ẋ
-        delta.append(w[3])
-    return np.asarray(ex), np.asarray(ev), np.asarray(delta)
+    """Hold the beam at ``tilt_deg`` with the ball from −180 mm; estimate from ``start_frame``
+    (:func:`~ballbeam_apps.reports.closed_loop.held_beam_errors`: the ideal servo holds the
+    angle, the estimator starts with the ball already rolling, i.e. with a velocity error)."""
+    run = held_beam_errors(sensor, tuning, tilt_deg, start_frame, seed=seed, frames=200)
+    return run.x_error, run.v_error, run.offset
 
 
-@pytest.mark.parametrize("tuning", ["seed", "bench"])
+@pytest.mark.parametrize("tuning", ["paper", "bench"])
 def test_estimator_converges_on_exact_readings(tuning: str) -> None:
     """Exact readings (``sensor="ideal"``): the error dies out as the error map says.
 
-    Seed 2's observer (−8, −8, −10, −10 /s) or the Kalman filter starts 0.12 m/s wrong (the
+    Nascimento (2021)'s observer (−8, −8, −10, −10 /s) or the Kalman filter starts 0.12 m/s wrong
+    (the
     ball rolls at 2°); 1 s later (50 frames) the velocity error is below 5 % of that and the
     position error below 1 mm; what is left is model error (the ball's rolling resistance,
     the centripetal term), which the offset δ̂ takes, within 0.15°.
@@ -364,13 +333,13 @@ def test_estimator_converges_on_exact_readings(tuning: str) -> None:
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_observer_converges_on_the_sharp_sensors(seed: int) -> None:
-    """Sharp readings (38 ms sample-and-hold, 57 ms old, 2.7 mm codes), seed 2's observer.
+    """Sharp readings (38 ms sample-and-hold, 57 ms old, 2.7 mm codes), the paper's observer.
 
     Beam held at 1° (the ball crosses the centre, where the sensors hand over): over the last
     second the position estimate is within 5 mm RMS (two codes) and the velocity within
     30 mm/s RMS (measured 3 mm and 12–14 mm/s), from a start 0.04 m/s wrong.
     """
-    ex, ev, _ = _held_beam("sharp", "seed", 1.0, start_frame=25, seed=seed)
+    ex, ev, _ = _held_beam("sharp", "paper", 1.0, start_frame=25, seed=seed)
     assert ex.size > 100
     assert abs(ev[0]) > 0.03
     last = slice(-50, None)
@@ -452,7 +421,8 @@ def _change_metrics(run: dict[str, Any], band: float) -> list[Any]:
 
 def test_fast_tuning_transfers_faster_on_the_bench() -> None:
     """On the full bench the model is tracked: every 350 mm change of the square test enters
-    the 5 % band within 1.5 s (measured 1.02–1.35 s over seeds 0–2; the bench tuning: 1.34–1.54 s),
+    the 5 % band within 1.5 s (measured 1.02–1.35 s over seeds 0–2; the bench tuning:
+    1.34–1.54 s),
     and the mean |e| is below the bench tuning's."""
     fast, bench = _square_run("lqr", {"tuning": "fast"}), _square_run("lqr", {"tuning": "bench"})
     for m in _change_metrics(fast, band=0.05):
@@ -519,7 +489,7 @@ def test_deadband_push_fraction_sets_the_smallest_correction_sent_past_the_band(
         ("place", {"poles": "fast"}, "poles"),
         ("place", {"poles": [-1 + 1j, -1 + 1j, -2, -3]}, "poles"),
         ("place", {"Q": [1, 0, 1, 0]}, "Q"),
-        ("lqr", {"poles": SEED_PLACE_POLES}, "poles"),
+        ("lqr", {"poles": PAPER_PLACE_POLES}, "poles"),
         ("lqr", {"Q": [1, 0, 1]}, "Q"),
         ("lqr", {"Q": [1, -1, 0, 0]}, "Q"),
         ("lqr", {"Q": [0, 0, 0, 0]}, "Q"),

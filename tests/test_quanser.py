@@ -1,9 +1,10 @@
-"""Seed 2's bench in MuJoCo: the Quanser BB01 preset and ``BallBeamQuanser-v0`` (issue 11).
+"""Nascimento (2021)'s bench in MuJoCo: the Quanser BB01 preset and ``BallBeamQuanser-v0``.
 
 Physics (the ball's acceleration on the two-rod track, the linkage, x from the middle, signs),
 the compiled model against the preset, the Gymnasium checker, determinism, rendering, bad input
 (the checks tests/test_env.py and tests/test_hardening.py run for ``BallBeam-v0``, here over
-both ids), and seed 2's controllers on the bench against its specifications (§5.2–5.3).
+both ids), and Nascimento (2021)'s controllers on the bench against its specifications
+(§5.2–5.3).
 """
 
 from __future__ import annotations
@@ -19,28 +20,27 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import ballbeam_env  # noqa: F401 - registers the ids
+from ballbeam_apps.reports.quanser import bench_step
 from ballbeam_env.env import BallBeamEnv
 from ballbeam_env.linkage import FourBarLinkage
 from ballbeam_env.params import bench_params
 from ballbeam_env.physics import BallBeamPhysics
 from ballbeam_env.references import REFERENCE_NAMES
 from ballbeam_env.rendering import FrameRenderer
+from ballbeam_env.rollout import run_episode
 from ballbeam_env.srv02 import SRV02Model
 from controllers import make_controller
-from controllers.quanser_state_feedback import (
-    SEED2_LQR,
-    SEED2_PLACE,
+from controllers.state_feedback import (
+    NASCIMENTO_LQR,
+    NASCIMENTO_PLACE,
+    NASCIMENTO_PRINTED_OBSERVER_GAIN,
+    NASCIMENTO_SPEC,
+    QUANSER_BB01,
     QuanserStateFeedback,
     bench_linear_model,
-    bench_step,
-    linear_step,
-    to_seed_state,
-)
-from controllers.state_feedback import (
-    QUANSER_BB01,
-    SEED2_PRINTED_OBSERVER_GAIN,
-    SEED2_SPEC,
     linear_model,
+    linear_step,
+    to_paper_state,
 )
 
 QUANSER = "BallBeamQuanser-v0"
@@ -54,7 +54,7 @@ def physics() -> BallBeamPhysics:
 
 
 def _half_unit(printed: str) -> float:
-    """Half a unit of the last printed digit of a number as the seed prints it."""
+    """Half a unit of the last printed digit of a number as the paper prints it."""
     digits = printed.split(".")[1] if "." in printed else ""
     return 0.5 * 10.0 ** (-len(digits))
 
@@ -62,8 +62,10 @@ def _half_unit(printed: str) -> float:
 # --- the preset and the compiled model -------------------------------------------------------
 
 
-def test_preset_takes_seed2s_numbers_and_the_model_carries_them(physics: BallBeamPhysics) -> None:
-    # Seed 2's script numbers (controllers.state_feedback.QUANSER_BB01) are the preset's.
+def test_preset_takes_nascimentos_numbers_and_the_model_carries_them(
+    physics: BallBeamPhysics,
+) -> None:
+    # Nascimento (2021)'s script numbers (controllers.state_feedback.QUANSER_BB01) are the preset's.
     assert BENCH.ball.radius == QUANSER_BB01.radius
     assert BENCH.ball.mass == QUANSER_BB01.mass
     assert BENCH.gravity == QUANSER_BB01.gravity
@@ -142,7 +144,7 @@ def test_rolling_radius_is_stated_by_the_rods_geometry(physics: BallBeamPhysics)
 
 @pytest.mark.parametrize("alpha", [-0.045, -0.02, -0.006, 0.008, 0.025, 0.048])
 def test_held_beam_ball_accelerates_at_g_sin_alpha_over_the_rolling_ratio(alpha: float) -> None:
-    """ẍ = g sin α / (1 + 2R²/(5r²)) within 1 % for r the rolling radius on the rods; seed 2's
+    """ẍ = g sin α / (1 + 2R²/(5r²)) within 1 % for r the rolling radius on the rods; the paper's
     flat-track model (r = R: 5g/7) overstates it by 9 %."""
     p = BallBeamPhysics(preset="quanser")
     p.set_beam_angle(alpha)
@@ -161,8 +163,8 @@ def test_held_beam_ball_accelerates_at_g_sin_alpha_over_the_rolling_ratio(alpha:
     R, r = BENCH.ball.radius, BENCH.ball.rolling_radius  # noqa: N806
     expected = BENCH.gravity * math.sin(a) / (1.0 + 2.0 * R * R / (5.0 * r * r))
     assert accel == pytest.approx(expected, rel=0.01)
-    seed2 = -QUANSER_BB01.a * math.sin(a)  # seed 2's 7.007 m/s²/rad, in the bench's sign
-    assert abs(accel) < 0.93 * abs(seed2)
+    paper = -QUANSER_BB01.a * math.sin(a)  # Nascimento (2021)'s 7.007 m/s²/rad, the bench's sign
+    assert abs(accel) < 0.93 * abs(paper)
 
 
 # --- the linkage -----------------------------------------------------------------------------
@@ -514,34 +516,34 @@ def test_every_invalid_quanser_configuration_is_refused_naming_the_argument(kwar
     assert named in str(excinfo.value)
 
 
-# --- seed 2's controllers on its bench -------------------------------------------------------
+# --- Nascimento (2021)'s controllers on its bench ---------------------------------------------
 
 
-def test_controllers_use_seed2s_own_gains_and_observer() -> None:
+def test_controllers_use_nascimentos_own_gains_and_observer() -> None:
     env = gym.make(QUANSER)
     place = make_controller("place", env)
     assert isinstance(place, QuanserStateFeedback)
-    for value, printed in zip(place.K[0], SEED2_PLACE.printed_gain, strict=True):
+    for value, printed in zip(place.K[0], NASCIMENTO_PLACE.printed_gain, strict=True):
         assert value == pytest.approx(float(printed), abs=_half_unit(printed))
     assert place.N == place.K[0, 0]  # Eq. 3.26: K₁
-    for value, printed in zip(place.Ke[:, 0], SEED2_PRINTED_OBSERVER_GAIN, strict=True):
+    for value, printed in zip(place.Ke[:, 0], NASCIMENTO_PRINTED_OBSERVER_GAIN, strict=True):
         assert value == pytest.approx(float(printed), abs=_half_unit(printed))
     lqr = make_controller("lqr", env)
     key = lambda z: (round(z.real, 1), z.imag)  # noqa: E731
-    printed = sorted((complex(e) for e in SEED2_LQR.printed_eigenvalues), key=key)
+    printed = sorted((complex(e) for e in NASCIMENTO_LQR.printed_eigenvalues), key=key)
     got = sorted(lqr.closed_loop_eigenvalues, key=key)
     for value, ref in zip(got, printed, strict=True):
         assert abs(value - ref) < 0.01 * math.sqrt(2)  # Table 3 prints two decimals
     assert place.T == pytest.approx(env.unwrapped.dt)
 
 
-def test_linear_model_keeps_seed2s_sign_and_the_controller_maps_it() -> None:
+def test_linear_model_keeps_nascimentos_sign_and_the_controller_maps_it() -> None:
     A, _, _, _ = linear_model("quanser")  # noqa: N806
-    assert A[1, 2] == pytest.approx(QUANSER_BB01.a) and A[1, 2] < 0  # r̈ = −7 α (seed 2)
-    np.testing.assert_array_equal(to_seed_state(0.1, 0.2, 0.03, 0.4), [0.1, 0.2, -0.03, -0.4])
+    assert A[1, 2] == pytest.approx(QUANSER_BB01.a) and A[1, 2] < 0  # r̈ = −7 α (the paper)
+    np.testing.assert_array_equal(to_paper_state(0.1, 0.2, 0.03, 0.4), [0.1, 0.2, -0.03, -0.4])
     # The bench's sign is the opposite: a positive beam angle rolls the ball to +x.
     a_bench, _ = bench_linear_model(BENCH)
-    assert a_bench < 0  # in seed 2's sign, like A[1, 2]
+    assert a_bench < 0  # in Nascimento (2021)'s sign, like A[1, 2]
     # Asked to go to −x, the controller lowers the −x end (θ < 0) and the ball goes there.
     env = gym.make(
         QUANSER,
@@ -550,21 +552,15 @@ def test_linear_model_keeps_seed2s_sign_and_the_controller_maps_it() -> None:
         reference_kwargs={"value": -0.05},
         reset_noise_scale=0.0,
     )
-    ctrl = make_controller("place", env)
-    obs, info = env.reset(seed=0)
-    first = ctrl.act(obs, info)
-    assert first[0] < 0.0
-    action = first
-    for _ in range(500):  # 1 s
-        obs, _, _, _, info = env.step(action)
-        action = ctrl.act(obs, info)
-    assert info["x"] < -0.02
+    run = run_episode(env, make_controller("place", env), seed=0, steps=500)  # 1 s
+    assert run["action"][0] < 0.0
+    assert run["x"][-1] < -0.02
 
 
 @pytest.mark.parametrize(
     "kwargs, name",
     [
-        ({"tuning": "seed"}, "tuning"),
+        ({"tuning": "paper"}, "tuning"),
         ({"linkage": "bogus"}, "linkage"),
         ({"poles": [-1, -2]}, "poles"),
         ({"R": -1.0}, "R"),
@@ -598,7 +594,7 @@ def test_bench_physics_is_the_linear_model_with_the_rolling_radius_and_alpha_ddo
     method: str,
 ) -> None:
     """With the flaws off (stiff servo, true state, no rolling resistance) the MuJoCo bench's
-    step is the linear plant r̈ = a α + κ α̈ with the effective rolling radius in a, not seed 2's
+    step is the linear plant r̈ = a α + κ α̈ with the effective rolling radius in a, not the paper's
     r̈ = −7 α: what remains is the linkage's geometry, the servo's 20 ms lag and the
     centripetal term, 0.1 pp and 0.01 s here (tolerances 0.5 pp and 0.05 s, a tenth of the
     departures they separate)."""
@@ -609,12 +605,12 @@ def test_bench_physics_is_the_linear_model_with_the_rolling_radius_and_alpha_ddo
         env_kwargs={"servo": "ideal", "sensor": "ideal", "obs_mode": "state"},
     )
     model = linear_step(method, a=a, kappa=kappa)
-    seed2 = linear_step(method)
+    paper = linear_step(method)
     assert bench.overshoot == pytest.approx(model.overshoot, abs=0.005)
     assert bench.settling_time == pytest.approx(model.settling_time, abs=0.05)
-    # Seed 2's own model is further off, by the rolling radius and κ.
-    assert abs(bench.settling_time - seed2.settling_time) > 0.05
-    # Seed 2's observer models α as the double integral of u: the servo's lag and Eq. 4.8's
+    # Nascimento (2021)'s own model is further off, by the rolling radius and κ.
+    assert abs(bench.settling_time - paper.settling_time) > 0.05
+    # The paper's observer models α as the double integral of u: the servo's lag and Eq. 4.8's
     # error corrupt its estimate. Fed forward and inverted exactly, the observer loop is the
     # linear one with the observer (measured within 0.15 pp and 0.01 s).
     observed = bench_step(
@@ -640,31 +636,28 @@ SETTLING_MARGIN = 1.0
 
 @pytest.mark.parametrize("rolling_resistance", [None, 0.0005], ids=["preset", "handbook-low"])
 @pytest.mark.parametrize("method", ["place", "lqr"])
-def test_seed2s_designs_keep_its_specs_on_the_mujoco_bench(
+def test_nascimentos_designs_keep_its_specs_on_the_mujoco_bench(
     method: str, rolling_resistance: float | None
 ) -> None:
-    """Seed 2's third pole set and its Q = diag(1, 0, 1, 0), R = 0.002 LQR, observer in the
+    """Nascimento (2021)'s third pole set and its Q = diag(1, 0, 1, 0), R = 0.002 LQR, observer in
+    the
     loop, a 0.05 m step from the middle: overshoot < 10 % and 2 % settling < 4 s (§5.2–5.3),
     with the margins above."""
     run = bench_step(method, 0.05, duration=8.0, rolling_resistance=rolling_resistance)
     assert not run.terminated
-    assert run.overshoot < SEED2_SPEC.overshoot - OVERSHOOT_MARGIN
-    assert run.settling_time < SEED2_SPEC.settling_time - SETTLING_MARGIN
+    assert run.overshoot < NASCIMENTO_SPEC.overshoot - OVERSHOOT_MARGIN
+    assert run.settling_time < NASCIMENTO_SPEC.settling_time - SETTLING_MARGIN
     # The servo stays inside its limits for this step: the result is the loop's, not a clamp's.
     assert run.generator_clamped == 0 and run.voltage_saturated == 0.0
     assert run.peak_beam_angle < min(abs(v) for v in BENCH.tilt_range)
     # And the ball really went there: within the 2 % band at the end.
-    assert abs(run.x[-1] - 0.05) <= SEED2_SPEC.band * 0.05
+    assert abs(run.x[-1] - 0.05) <= NASCIMENTO_SPEC.band * 0.05
 
 
 def test_reward_threshold_is_not_reached_by_doing_nothing() -> None:
     env = gym.make(QUANSER)
     threshold = env.spec.reward_threshold
     for seed in range(3):
-        env.reset(seed=seed)
-        total, done = 0.0, False
-        while not done:
-            _, reward, terminated, truncated, _ = env.step(np.zeros(1, dtype=np.float32))
-            total += reward
-            done = terminated or truncated
-        assert total < threshold
+        run = run_episode(env, lambda obs, info: np.zeros(1, dtype=np.float32), seed=seed)
+        assert run.terminated or run.truncated
+        assert float(np.sum(run["reward"])) < threshold

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import ballbeam_env  # noqa: F401 - registers BallBeam-v0
+from ballbeam_env.rollout import run_episode
 from ballbeam_env.sensors import SensorParams
 from controllers import make_controller
 from controllers.sensor_clock import UpdateClock, window_centres_s
@@ -131,10 +132,12 @@ def test_controller_knows_each_readings_age(randomize: bool) -> None:
     )
     ctrl = make_controller("lqr_fast", env)
     assert ctrl.reading_age == "clock" and ctrl.clocks is not None
-    obs, info = env.reset(seed=5)
-    ctrl.reset()
     errors, ages = [], []
-    for frame in range(750):
+    frame = 0
+
+    def act(obs: np.ndarray, info: dict) -> np.ndarray:
+        # The controller's age of this frame's reading beside the true one.
+        nonlocal frame
         action = ctrl.act(obs, info)
         age = ctrl.reading_age_s
         left, right = float(obs[0]) * 1e3, float(obs[1]) * 1e3
@@ -143,8 +146,11 @@ def test_controller_knows_each_readings_age(randomize: bool) -> None:
             true = _true_age(env, sensor, frame)
             errors.append(age - true)
             ages.append(true)
-        obs, _, terminated, truncated, info = env.step(action)
-        assert not (terminated or truncated)
+        frame += 1
+        return action
+
+    run = run_episode(env, act, seed=5, steps=750)  # ctrl is fresh: reset already
+    assert run.steps == 750 and not (run.terminated or run.truncated)
     errors = np.abs(np.asarray(errors))
     assert len(errors) > 250  # known on most frames
     assert np.mean(errors < 2e-3) > 0.98

@@ -1,8 +1,8 @@
-"""Seed 2's state-space design reproduced: model, gains (§5.1–5.2), LQR (Tables 2–4), loops.
+"""Nascimento (2021)'s state-space design reproduced: model, gains (§5.1–5.2), LQR, loops.
 
-Tolerances on the seed's numbers come from the digits it prints: the gains of §5.1–5.2 agree
+Tolerances on the paper's numbers come from the digits it prints: the gains of §5.1–5.2 agree
 to half a unit of their last printed digit (they are rounded); the eigenvalues of Tables 2–4
-to one unit, because the seed mixes rounding and truncation there (Table 2: −1.429 printed
+to one unit, because the paper mixes rounding and truncation there (Table 2: −1.429 printed
 −1.42; Table 4: −1.017 printed −1.01) and prints one value off by 0.009 (Table 3, R = 1.002:
 1.491 printed 1.50).
 """
@@ -24,27 +24,27 @@ from scipy.signal import lti, step
 from ballbeam_env.metrics import step_metrics
 from ballbeam_env.params import bench_params
 from controllers.state_feedback import (
+    NASCIMENTO_DESIGNS,
+    NASCIMENTO_OBSERVER_POLES,
+    NASCIMENTO_PRINTED_OBSERVER_GAIN,
     QUANSER_BB01,
-    SEED2_DESIGNS,
-    SEED2_OBSERVER_POLES,
-    SEED2_PRINTED_OBSERVER_GAIN,
-    Seed2Design,
-    Seed2Row,
+    NascimentoDesign,
+    NascimentoRow,
     closed_loop,
     design_gain,
     linear_model,
     lqr_gain,
+    nascimento_response_table,
     observer_error_settling,
     observer_gain,
+    paper_reference_gain,
     place_gain,
     reference_gain,
-    seed2_response_table,
-    seed_reference_gain,
     simulate_step,
 )
 
-PLACE = [d for d in SEED2_DESIGNS if d.method == "place"]
-LQR = [d for d in SEED2_DESIGNS if d.method == "lqr"]
+PLACE = [d for d in NASCIMENTO_DESIGNS if d.method == "place"]
+LQR = [d for d in NASCIMENTO_DESIGNS if d.method == "lqr"]
 
 
 def printed_tolerance(text: str, units: float = 0.5) -> float:
@@ -123,7 +123,7 @@ def test_unknown_preset_is_refused_with_the_allowed_values() -> None:
 
 
 @pytest.mark.parametrize("design", PLACE, ids=lambda d: d.key)
-def test_pole_set_gains_match_section_5_2(design: Seed2Design) -> None:
+def test_pole_set_gains_match_section_5_2(design: NascimentoDesign) -> None:
     A, B, _, _ = linear_model("quanser")
     K = place_gain(A, B, design.poles)
     assert K.shape == (1, 4)
@@ -132,7 +132,7 @@ def test_pole_set_gains_match_section_5_2(design: Seed2Design) -> None:
 
 
 @pytest.mark.parametrize("design", PLACE, ids=lambda d: d.key)
-def test_pole_set_places_the_requested_eigenvalues(design: Seed2Design) -> None:
+def test_pole_set_places_the_requested_eigenvalues(design: NascimentoDesign) -> None:
     A, B, _, _ = linear_model("quanser")
     K = place_gain(A, B, design.poles)
     acl = A - B @ K
@@ -144,9 +144,9 @@ def test_pole_set_places_the_requested_eigenvalues(design: Seed2Design) -> None:
 
 def test_observer_gain_matches_section_5_1_with_repeated_poles() -> None:
     A, _, C, _ = linear_model("quanser")
-    Ke = observer_gain(A, C, SEED2_OBSERVER_POLES)
+    Ke = observer_gain(A, C, NASCIMENTO_OBSERVER_POLES)
     assert Ke.shape == (4, 1)
-    for got, printed in zip(Ke[:, 0], SEED2_PRINTED_OBSERVER_GAIN, strict=True):
+    for got, printed in zip(Ke[:, 0], NASCIMENTO_PRINTED_OBSERVER_GAIN, strict=True):
         assert got == pytest.approx(float(printed), abs=printed_tolerance(printed))
     # (s + 8)²(s + 10)²: the characteristic polynomial, which a repeated root leaves
     # well conditioned (the eigenvalues themselves are not).
@@ -191,7 +191,7 @@ def test_placement_holds_for_any_stable_pole_set(
 def test_observer_error_converges_within_a_second() -> None:
     # §5.1, Fig. 11: "converges quickly to zero, in a little under 1 s".
     A, _, C, _ = linear_model("quanser")
-    Ke = observer_gain(A, C, SEED2_OBSERVER_POLES)
+    Ke = observer_gain(A, C, NASCIMENTO_OBSERVER_POLES)
     assert observer_error_settling(A, C, Ke, [0.05, 0.0, 0.0, 0.0]) < 1.0
 
 
@@ -215,16 +215,16 @@ def test_place_gain_bad_input(args: tuple, name: str) -> None:
 def test_observer_gain_bad_input() -> None:
     A, _, C, _ = linear_model("quanser")
     with pytest.raises(ValueError, match="C must"):
-        observer_gain(A, np.ones((1, 3)), SEED2_OBSERVER_POLES)
+        observer_gain(A, np.ones((1, 3)), NASCIMENTO_OBSERVER_POLES)
     with pytest.raises(ValueError, match="observable"):
-        observer_gain(A, np.array([[0.0, 0.0, 1.0, 0.0]]), SEED2_OBSERVER_POLES)
+        observer_gain(A, np.array([[0.0, 0.0, 1.0, 0.0]]), NASCIMENTO_OBSERVER_POLES)
 
 
 # --- LQR (§5.3, Tables 2–4) ----------------------------------------------------------------
 
 
 @pytest.mark.parametrize("design", LQR, ids=lambda d: d.key)
-def test_lqr_eigenvalues_match_tables_2_to_4(design: Seed2Design) -> None:
+def test_lqr_eigenvalues_match_tables_2_to_4(design: NascimentoDesign) -> None:
     A, B, _, _ = linear_model("quanser")
     K, eig = lqr_gain(A, B, np.diag(design.q_diag), design.r)
     printed = [printed_complex(s) for s in design.printed_eigenvalues]
@@ -238,7 +238,7 @@ def test_lqr_eigenvalues_match_tables_2_to_4(design: Seed2Design) -> None:
 
 
 @pytest.mark.parametrize("design", LQR, ids=lambda d: d.key)
-def test_lqr_gain_solves_the_riccati_equation(design: Seed2Design) -> None:
+def test_lqr_gain_solves_the_riccati_equation(design: NascimentoDesign) -> None:
     A, B, _, _ = linear_model("quanser")
     Q = np.diag(design.q_diag)
     K, _ = lqr_gain(A, B, Q, design.r)
@@ -268,36 +268,36 @@ def test_lqr_bad_input() -> None:
 # --- reference feed and closed loops --------------------------------------------------------
 
 
-@pytest.mark.parametrize("design", SEED2_DESIGNS, ids=lambda d: d.key)
+@pytest.mark.parametrize("design", NASCIMENTO_DESIGNS, ids=lambda d: d.key)
 @pytest.mark.parametrize("preset", ["quanser", "ufpa"])
-def test_eq_3_26_feed_gives_unit_dc_gain(design: Seed2Design, preset: str) -> None:
+def test_eq_3_26_feed_gives_unit_dc_gain(design: NascimentoDesign, preset: str) -> None:
     A, B, C, _ = linear_model(preset)
     K = design_gain(design, A, B)
-    n1 = seed_reference_gain(K)
+    n1 = paper_reference_gain(K)
     assert n1 == pytest.approx(reference_gain(A, B, C, K), rel=1e-9)
     sys = closed_loop(A, B, C, K, n1)
     assert control.dcgain(sys)[0] == pytest.approx(1.0, rel=1e-9)
 
 
 @pytest.mark.parametrize("design", PLACE, ids=lambda d: d.key)
-def test_printed_input_vector_of_eqs_5_1_5_3_5_5(design: Seed2Design) -> None:
+def test_printed_input_vector_of_eqs_5_1_5_3_5_5(design: NascimentoDesign) -> None:
     A, B, _, _ = linear_model("quanser")
     K = place_gain(A, B, design.poles)
-    bk1 = (B * seed_reference_gain(K))[:, 0]
+    bk1 = (B * paper_reference_gain(K))[:, 0]
     printed = design.printed_gain[0]  # Eq. 5.x prints B K₁ = [0, 0, 0, K₁]
     np.testing.assert_allclose(bk1[:3], 0.0)
     assert bk1[3] == pytest.approx(float(printed), abs=printed_tolerance(printed))
 
 
 @pytest.mark.parametrize("design", PLACE, ids=lambda d: d.key)
-def test_observer_loop_has_separated_poles_and_the_same_step(design: Seed2Design) -> None:
+def test_observer_loop_has_separated_poles_and_the_same_step(design: NascimentoDesign) -> None:
     A, B, C, _ = linear_model("quanser")
     K = place_gain(A, B, design.poles)
-    Ke = observer_gain(A, C, SEED2_OBSERVER_POLES)
-    n1 = seed_reference_gain(K)
+    Ke = observer_gain(A, C, NASCIMENTO_OBSERVER_POLES)
+    n1 = paper_reference_gain(K)
     with_obs = closed_loop(A, B, C, K, n1, Ke=Ke)
     # Eq. 3.39: the poles of the loop are those of A − BK and of A − Ke C.
-    expected = np.polymul(np.real(np.poly(design.poles)), np.poly(SEED2_OBSERVER_POLES))
+    expected = np.polymul(np.real(np.poly(design.poles)), np.poly(NASCIMENTO_OBSERVER_POLES))
     np.testing.assert_allclose(np.poly(with_obs.A), expected, rtol=1e-7)
     # From rest the estimation error is never excited: the same response.
     a = simulate_step(closed_loop(A, B, C, K, n1), t_end=10.0, dt=0.01)
@@ -306,8 +306,8 @@ def test_observer_loop_has_separated_poles_and_the_same_step(design: Seed2Design
     np.testing.assert_allclose(b.u, a.u, atol=1e-7)
 
 
-@pytest.mark.parametrize("design", SEED2_DESIGNS, ids=lambda d: d.key)
-def test_simulation_matches_an_independent_transfer_function(design: Seed2Design) -> None:
+@pytest.mark.parametrize("design", NASCIMENTO_DESIGNS, ids=lambda d: d.key)
+def test_simulation_matches_an_independent_transfer_function(design: NascimentoDesign) -> None:
     # With Eq. 3.26's feed the loop is p(0)/p(s), p the closed-loop characteristic polynomial:
     # r'''' + K₄r''' + K₃r'' + aK₂ṙ + aK₁r = aK₁r_ref. SciPy's lsim of that polynomial is a
     # route that shares nothing with the code under test but the gains.
@@ -318,17 +318,17 @@ def test_simulation_matches_an_independent_transfer_function(design: Seed2Design
     den = [1.0, k4, k3, a * k2, a * k1]
     t = np.arange(0.0, 12.0, 1e-3)
     _, y_ref = step(lti([a * k1], den), T=t)
-    sim = simulate_step(closed_loop(A, B, C, K, seed_reference_gain(K)), t_end=13.0, t_step=1.0)
+    sim = simulate_step(closed_loop(A, B, C, K, paper_reference_gain(K)), t_end=13.0, t_step=1.0)
     np.testing.assert_allclose(sim.y[sim.t >= 1.0][: t.size], y_ref, atol=1e-6)
 
 
 @pytest.fixture(scope="module")
-def table() -> list[Seed2Row]:
-    """The response table with the seed's defaults (step at 1 s), computed once."""
-    return seed2_response_table()
+def table() -> list[NascimentoRow]:
+    """The response table with the paper's defaults (step at 1 s), computed once."""
+    return nascimento_response_table()
 
 
-def test_butterworth_overshoot_of_the_q1_rows(table: list[Seed2Row]) -> None:
+def test_butterworth_overshoot_of_the_q1_rows(table: list[NascimentoRow]) -> None:
     # For r'''' = a u with Q = diag(1, 0, 0, 0) the LQR poles are a 4th-order Butterworth
     # pattern (Table 2's ±22.5°/±67.5° pairs), so all three rows overshoot the same ≈ 10.8 %.
     t = np.linspace(0.0, 20.0, 200_001)
@@ -339,11 +339,13 @@ def test_butterworth_overshoot_of_the_q1_rows(table: list[Seed2Row]) -> None:
         assert rows[key].overshoot == pytest.approx(butterworth_mp, abs=1e-4)
 
 
-def test_response_table_is_complete_and_shifts_with_the_step_time(table: list[Seed2Row]) -> None:
+def test_response_table_is_complete_and_shifts_with_the_step_time(
+    table: list[NascimentoRow],
+) -> None:
     rows = table
-    assert len(rows) == len(SEED2_DESIGNS) + len(PLACE)  # pole sets twice: with the observer
-    assert {r.key for r in rows if not r.observer} == {d.key for d in SEED2_DESIGNS}
-    rows0 = seed2_response_table(t_step=0.0, t_end=19.0, with_observer=False)
+    assert len(rows) == len(NASCIMENTO_DESIGNS) + len(PLACE)  # pole sets twice: with the observer
+    assert {r.key for r in rows if not r.observer} == {d.key for d in NASCIMENTO_DESIGNS}
+    rows0 = nascimento_response_table(t_step=0.0, t_end=19.0, with_observer=False)
     for r0 in rows0:
         r1 = next(r for r in rows if r.key == r0.key)
         assert r1.settling_time_2 == pytest.approx(r0.settling_time_2, abs=1e-6)
@@ -353,18 +355,18 @@ def test_response_table_is_complete_and_shifts_with_the_step_time(table: list[Se
         assert math.isfinite(r1.settling_time_2)
 
 
-def test_first_pole_set_reproduces_the_seed_reading(table: list[Seed2Row]) -> None:
+def test_first_pole_set_reproduces_the_papers_reading(table: list[NascimentoRow]) -> None:
     # §5.2, Fig. 14: overshoot "around 28 %", settling "around 9 s" on a plot stepped at 1 s.
     row = next(r for r in table if r.key == "place-1")
     assert row.overshoot == pytest.approx(0.28, abs=0.01)
     assert row.settling_on_axis == pytest.approx(9.0, abs=0.25)
 
 
-def test_step_metrics_of_a_table_row_from_the_simulation(table: list[Seed2Row]) -> None:
+def test_step_metrics_of_a_table_row_from_the_simulation(table: list[NascimentoRow]) -> None:
     A, B, C, _ = linear_model("quanser")
     design = PLACE[0]
     K = place_gain(A, B, design.poles)
-    sim = simulate_step(closed_loop(A, B, C, K, seed_reference_gain(K)), amplitude=0.2)
+    sim = simulate_step(closed_loop(A, B, C, K, paper_reference_gain(K)), amplitude=0.2)
     m = step_metrics(sim.t, sim.y, 0.0, 0.2, t0=sim.t_step)
     row = next(r for r in table if r.key == design.key)
     assert m.overshoot == pytest.approx(row.overshoot, abs=1e-9)  # amplitude-free

@@ -1,38 +1,37 @@
-"""Seed 2's state feedback on its own bench, the Quanser BB01 (``BallBeamQuanser-v0``).
+"""Nascimento (2021)'s state feedback on its own bench, the Quanser BB01 (``BallBeamQuanser-v0``).
 
-Seed 2 designs for the BB01 itself, so here its design is used as it stands: its model
+The paper designs for the BB01 itself, so here its design is used as it stands: its model
 (:func:`~controllers.state_feedback.linear_model` ``"quanser"``: states (r, ṙ, α, α̇), input
 u = α̈, A[1, 2] = −m g/(J/R² + m) = −7.007), its gains (§5.2 pole sets, §5.3 LQR weights, both
 continuous), its reference feed (Eq. 3.26, u = −K x̂ + K₁ r_ref) and its full-order observer
 (§5.1, poles −8, −8, −10, −10, driven by u and the measured r, Fig. 9). Only what the bench
 adds is new:
 
-* **Conventions.** Seed 2's α > 0 sends the ball toward −r (r̈ = −7 α); the project's beam
-  angle α_b > 0 lowers the +x end (ẍ = +g sin α_b / …, SPEC.md). With r = x (both from the
-  middle of the beam, + the same way) seed 2's angle is α = −α_b, its rate −α̇_b and its input
-  u = −α̈_b. Every design number stays in seed 2's convention; :meth:`act` maps the readings in
-  and the command out (:func:`to_seed_state`, :func:`beam_angle_command`).
+* **Conventions.** The paper's α > 0 sends the ball toward −r (r̈ = −7 α); the project's beam
+  angle α_b > 0 lowers the +x end (ẍ = +g sin α_b / …). With r = x (both from the middle of
+  the beam, + the same way) the paper's angle is α = −α_b, its rate −α̇_b and its input
+  u = −α̈_b. Every design number stays in the paper's convention; :meth:`act` maps the
+  readings in and the command out (:func:`to_paper_state`, :func:`beam_angle_command`).
 * **The input u = α̈.** The bench's input is the SRV02's commanded angle, not α̈. The
   controller owns a *command generator*, a double integrator of u whose output is the
-  commanded beam angle, the plant's α in seed 2's Fig. 9; it is turned into a servo angle by
-  seed 2's Eq. 4.8, θ = (L/d) α (``linkage="seed"``, default), or by the linkage's exact
-  inverse (``linkage="exact"``, :meth:`ballbeam_env.linkage.FourBarLinkage.servo_angle`).
+  commanded beam angle, the plant's α in the paper's Fig. 9; it is turned into a servo angle
+  by the paper's Eq. 4.8, θ = (L/d) α (``linkage="paper"``, default), or by the linkage's
+  exact inverse (``linkage="exact"``, :meth:`ballbeam_env.linkage.FourBarLinkage.servo_angle`).
   The generator is clamped to the beam angles the servo's ±56° travel reaches (the clamp is
   its anti-windup: the observer is fed the u the generator actually integrated).
 * **Sampling.** The DAQ samples and commands every T = 2 ms (``env.unwrapped.dt``); the
   continuous observer is integrated exactly over each sample with u and y held (zero-order
   hold), and the generator integrates u exactly (piecewise-constant α̈).
 
-``obs_mode="state"`` feeds back the true state (seed 2 Eq. 3.27, no observer); ``"sensor"``
-and ``"adc"`` feed back the observer's estimate from the track's reading (obs[0], or the ADC
-code through the track's calibration). The encoder is not used: seed 2's observer reads r
-alone.
+``obs_mode="state"`` feeds back the true state (Eq. 3.27, no observer); ``"sensor"`` and
+``"adc"`` feed back the observer's estimate from the track's reading (obs[0], or the ADC code
+through the track's calibration). The encoder is not used: the paper's observer reads r alone.
 
-The nonlinear bench departs from seed 2's linear simulation through the effective rolling
+The nonlinear bench departs from the paper's linear simulation through the effective rolling
 radius (the ball rolls on two rods, ẍ = g sin α / (1 + 2R²/(5r²)) = 6.40 α, not 7.007 α), the
 linkage's geometry, the SRV02's position loop (lag, droop, ±10 V), the track's noise and
-12-bit codes and the ball's rolling resistance: ``scripts/quanser_report.py`` measures them
-and ``docs/quanser.md`` explains them.
+12-bit codes and the ball's rolling resistance: :func:`linear_step` gives the linear part,
+``scripts/quanser_report.py`` measures the rest and ``docs/quanser.md`` explains them.
 """
 
 from __future__ import annotations
@@ -42,51 +41,56 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import control
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import expm
 
+from ballbeam_env.checks import choice
+from ballbeam_env.metrics import step_metrics
 from controllers.base import Controller
-from controllers.bench_state_feedback import register_preset_factory
-from controllers.state_feedback import (
-    SEED2_DESIGNS,
-    SEED2_OBSERVER_POLES,
-    SEED2_SPEC,
-    design_gain,
-    linear_model,
+from controllers.state_feedback.design import (
+    feedback_eigenvalues,
     lqr_gain,
     observer_gain,
+    paper_reference_gain,
     place_gain,
-    seed_reference_gain,
+    zoh,
+)
+from controllers.state_feedback.plants import linear_model
+from controllers.state_feedback.registry import register_preset_factory
+from controllers.state_feedback.tables import (
+    NASCIMENTO_DESIGNS,
+    NASCIMENTO_OBSERVER_POLES,
+    NASCIMENTO_SPEC,
+    design_gain,
 )
 
 __all__ = [
     "LINKAGE_MAPS",
+    "NASCIMENTO_LQR",
+    "NASCIMENTO_PLACE",
     "QUANSER_KWARGS",
     "QuanserStateFeedback",
-    "SEED2_LQR",
-    "SEED2_PLACE",
     "StepRun",
     "beam_angle_command",
-    "bench_linear_model",
-    "bench_step",
-    "linear_step",
     "is_quanser_env",
-    "to_seed_state",
+    "linear_step",
+    "step_run_metrics",
+    "to_paper_state",
 ]
 
 Matrix = NDArray[np.float64]
 
 METHODS: tuple[str, ...] = ("place", "lqr")
 OBS_MODES: tuple[str, ...] = ("sensor", "adc", "state")
-LINKAGE_MAPS: tuple[str, ...] = ("seed", "exact")
-"""How the commanded beam angle becomes a servo angle: seed 2's Eq. 4.8 θ = (L/d) α, or the
-linkage's exact inverse."""
+LINKAGE_MAPS: tuple[str, ...] = ("paper", "exact")
+"""How the commanded beam angle becomes a servo angle: Nascimento (2021)'s Eq. 4.8
+θ = (L/d) α, or the linkage's exact inverse."""
 
-SEED2_PLACE = next(d for d in SEED2_DESIGNS if d.key == "place-3")
-"""Seed 2 §5.2's third pole set, −4.5 ± 1i, −6 ± 2i (the one it accepts)."""
-SEED2_LQR = next(d for d in SEED2_DESIGNS if d.key == "lqr-Q2-R0.002")
-"""Seed 2 §5.3 Table 3's first row, Q = diag(1, 0, 1, 0), R = 0.002."""
+NASCIMENTO_PLACE = next(d for d in NASCIMENTO_DESIGNS if d.key == "place-3")
+"""Nascimento (2021) §5.2's third pole set, −4.5 ± 1i, −6 ± 2i (the one it accepts)."""
+NASCIMENTO_LQR = next(d for d in NASCIMENTO_DESIGNS if d.key == "lqr-Q2-R0.002")
+"""Nascimento (2021) §5.3 Table 3's first row, Q = diag(1, 0, 1, 0), R = 0.002."""
 
 
 def is_quanser_env(env: Any) -> bool:
@@ -97,8 +101,8 @@ def is_quanser_env(env: Any) -> bool:
     return physics is not None and physics.params.servo_model == "srv02"
 
 
-def to_seed_state(x: float, x_dot: float, alpha: float, alpha_dot: float) -> Matrix:
-    """The bench's state in seed 2's convention: (r, ṙ, α, α̇) = (x, ẋ, −α_b, −α̇_b).
+def to_paper_state(x: float, x_dot: float, alpha: float, alpha_dot: float) -> Matrix:
+    """The bench's state in Nascimento (2021)'s convention: (r, ṙ, α, α̇) = (x, ẋ, −α_b, −α̇_b).
 
     Parameters
     ----------
@@ -110,19 +114,19 @@ def to_seed_state(x: float, x_dot: float, alpha: float, alpha_dot: float) -> Mat
     return np.array([x, x_dot, -alpha, -alpha_dot], dtype=float)
 
 
-def beam_angle_command(alpha_seed: float) -> float:
-    """The bench's beam angle (rad, + lowers the +x end) for seed 2's α (rad)."""
-    return -alpha_seed
+def beam_angle_command(alpha_paper: float) -> float:
+    """The bench's beam angle (rad, + lowers the +x end) for Nascimento (2021)'s α (rad)."""
+    return -alpha_paper
 
 
 @dataclass
 class _State:
     x_hat: Matrix | None = None
-    """Observer estimate in seed 2's convention, (r, ṙ, α, α̇); None before the first call."""
+    """Observer estimate in the paper's convention, (r, ṙ, α, α̇); None before the first call."""
     y: float = 0.0
     """m: the last position reading (held over the next sample)."""
     alpha: float = 0.0
-    """rad: the generator's angle, seed 2's α (the commanded beam angle, its sign)."""
+    """rad: the generator's angle, Nascimento (2021)'s α (the commanded beam angle, its sign)."""
     omega: float = 0.0
     """rad/s: the generator's rate."""
     u: float = 0.0
@@ -130,7 +134,7 @@ class _State:
 
 
 class QuanserStateFeedback(Controller):
-    """Seed 2's pole placement or LQR with its observer, on ``BallBeamQuanser-v0``.
+    """Nascimento (2021)'s pole placement or LQR with its observer, on ``BallBeamQuanser-v0``.
 
     Build it with ``make_controller("place", env)`` or ``make_controller("lqr", env)`` on a
     ``BallBeamQuanser-v0``; the module docstring gives the design.
@@ -142,21 +146,21 @@ class QuanserStateFeedback(Controller):
         from ``env.unwrapped``.
     method : {"place", "lqr"}
         ``place``: :func:`~controllers.state_feedback.place_gain` on ``poles``; ``lqr``:
-        :func:`~controllers.state_feedback.lqr_gain` on ``Q``, ``R``; both on seed 2's
+        :func:`~controllers.state_feedback.lqr_gain` on ``Q``, ``R``; both on Nascimento (2021)'s
         continuous model.
     poles : sequence of 4 complex, optional
-        1/s; default seed 2's third set −4.5 ± 1i, −6 ± 2i (§5.2).
+        1/s; default Nascimento (2021)'s third set −4.5 ± 1i, −6 ± 2i (§5.2).
     Q : sequence of 4 float, optional
         Diagonal of the state weight on (r, ṙ, α, α̇); default (1, 0, 1, 0) (§5.3 Table 3).
     R : float, optional
         Weight on u = α̈, (rad/s²)⁻²; default 0.002.
     observer_poles : sequence of 4 complex, optional
-        1/s; default seed 2's −8, −8, −10, −10 (§5.1).
-    linkage : {"seed", "exact"}
+        1/s; default Nascimento (2021)'s −8, −8, −10, −10 (§5.1).
+    linkage : {"paper", "exact"}
         Commanded beam angle to servo angle: Eq. 4.8, θ = (L/d) α (default), or the
         linkage's exact inverse.
     servo_feedforward : bool
-        Not in seed 2 (default False): lead the servo command by the SRV02 position loop's
+        Not in the paper (default False): lead the servo command by the SRV02 position loop's
         own lag, θ_c = θ + (1 + K k_v)/(K k_p) θ̇ + τ/(K k_p) θ̈ with the generator's θ̇, θ̈ and
         the loop's numbers (``env.unwrapped.servo.params``), so that the linear loop
         K k_p/(τ s² + (1 + K k_v) s + K k_p) follows the generator without lag.
@@ -164,9 +168,9 @@ class QuanserStateFeedback(Controller):
     Attributes
     ----------
     A, B, C : ndarray
-        Seed 2's model (:func:`~controllers.state_feedback.linear_model` ``"quanser"``).
+        Nascimento (2021)'s model (:func:`~controllers.state_feedback.linear_model` ``"quanser"``).
     K : ndarray, shape (1, 4)
-        State-feedback gain, seed 2's convention (place-3: [−121.30, −87.77, 169.25, 21]).
+        State-feedback gain, the paper's convention (place-3: [−121.30, −87.77, 169.25, 21]).
     N : float
         Reference gain K₁ (Eq. 3.26).
     Ke : ndarray, shape (4, 1)
@@ -190,15 +194,15 @@ class QuanserStateFeedback(Controller):
         Q: Sequence[float] | None = None,  # noqa: N803
         R: float | None = None,  # noqa: N803
         observer_poles: Sequence[complex] | None = None,
-        linkage: str = "seed",
+        linkage: str = "paper",
         servo_feedforward: bool = False,
     ) -> None:
         if not is_quanser_env(env):
             raise ValueError("QuanserStateFeedback needs a BallBeamQuanser-v0 environment")
-        _choice("method", method, METHODS)
-        _choice("linkage", linkage, LINKAGE_MAPS)
+        choice("method", method, METHODS)
+        choice("linkage", linkage, LINKAGE_MAPS)
         plant = env.unwrapped
-        _choice("obs_mode", plant.obs_mode, OBS_MODES)
+        choice("obs_mode", plant.obs_mode, OBS_MODES)
         self.name = method
         self.method, self.linkage_map, self.obs_mode = method, linkage, plant.obs_mode
         if not isinstance(servo_feedforward, (bool, np.bool_)):
@@ -215,39 +219,35 @@ class QuanserStateFeedback(Controller):
         physics = plant.physics
         self._four_bar = physics.linkage
         self.command_limit = float(plant.command_limit)
-        # The generator stays within the beam angles the servo's travel reaches (seed 2's
+        # The generator stays within the beam angles the servo's travel reaches (Nascimento (2021)'s
         # convention: α = −α_b, so the bench's (low, high) swap and change sign).
         low, high = physics.params.tilt_range
         self.alpha_range = (-high, -low)
-        """rad: the generator's clamp, seed 2's α (the bench's tilt range, sign swapped)."""
+        """rad: the generator's clamp, the paper's α (the bench's tilt range, sign swapped)."""
 
         self.A, self.B, self.C, _ = linear_model("quanser")
         if method == "place":
-            p = np.asarray(SEED2_PLACE.poles if poles is None else poles, dtype=complex)
+            p = np.asarray(NASCIMENTO_PLACE.poles if poles is None else poles, dtype=complex)
             if p.shape != (4,):
                 raise ValueError(f"poles must list 4 s-plane poles, got {p.size}")
             self.K = place_gain(self.A, self.B, p)
         else:
-            q = np.asarray(SEED2_LQR.q_diag if Q is None else Q, dtype=float)
+            q = np.asarray(NASCIMENTO_LQR.q_diag if Q is None else Q, dtype=float)
             if q.shape != (4,):
                 raise ValueError(f"Q must list 4 weights (r, ṙ, α, α̇), got {q.size}")
-            r = float(SEED2_LQR.r if R is None else R)
+            r = float(NASCIMENTO_LQR.r if R is None else R)
             if not (math.isfinite(r) and r > 0.0):
                 raise ValueError(f"R={r!r} must be a positive number")
             self.K, _ = lqr_gain(self.A, self.B, np.diag(q), r)
-        self.N = seed_reference_gain(self.K)
-        o = np.asarray(SEED2_OBSERVER_POLES if observer_poles is None else observer_poles)
+        self.N = paper_reference_gain(self.K)
+        o = np.asarray(NASCIMENTO_OBSERVER_POLES if observer_poles is None else observer_poles)
         if o.shape != (4,):
             raise ValueError(f"observer_poles must list 4 s-plane poles, got {o.size}")
         self.Ke = observer_gain(self.A, self.C, o.astype(complex))
         # The observer x̂' = (A − Ke C) x̂ + B u + Ke y, u and y held over a sample (exact).
         a_o = self.A - self.Ke @ self.C
         b_o = np.hstack([self.B, self.Ke])
-        n = a_o.shape[0]
-        M = np.zeros((n + 2, n + 2))  # noqa: N806
-        M[:n, :n], M[:n, n:] = a_o, b_o
-        E = expm(M * self.T)  # noqa: N806
-        self.Phi_o, self.Gamma_o = E[:n, :n], E[:n, n:]
+        self.Phi_o, self.Gamma_o = zoh(a_o, b_o, self.T)
         self.reset()
 
     # --- Controller interface ----------------------------------------------------------------
@@ -257,12 +257,12 @@ class QuanserStateFeedback(Controller):
 
     @property
     def estimate(self) -> Matrix | None:
-        """x̂ = (r, ṙ, α, α̇) in seed 2's convention, or None before the first call."""
+        """x̂ = (r, ṙ, α, α̇) in Nascimento (2021)'s convention, or None before the first call."""
         return None if self._s.x_hat is None else self._s.x_hat.copy()
 
     @property
     def generator(self) -> tuple[float, float]:
-        """(α, α̇) of the command generator, rad and rad/s, seed 2's convention."""
+        """(α, α̇) of the command generator, rad and rad/s, Nascimento (2021)'s convention."""
         return self._s.alpha, self._s.omega
 
     def _position(self, obs: np.ndarray) -> float:
@@ -287,7 +287,7 @@ class QuanserStateFeedback(Controller):
         """
         s = self._s
         if self.obs_mode == "state":
-            x_hat = to_seed_state(*(float(v) for v in obs[:4]))
+            x_hat = to_paper_state(*(float(v) for v in obs[:4]))
         else:
             y = self._position(obs)
             if s.x_hat is None:
@@ -330,18 +330,16 @@ class QuanserStateFeedback(Controller):
 
     @property
     def closed_loop_eigenvalues(self) -> NDArray[np.complex128]:
-        """Eigenvalues of seed 2's A − B K, 1/s."""
-        return np.linalg.eigvals(self.A - self.B @ self.K)
+        """Eigenvalues of Nascimento (2021)'s A − B K, 1/s."""
+        return feedback_eigenvalues(self.A, self.B, self.K)
 
     @property
     def observer_eigenvalues(self) -> NDArray[np.complex128]:
-        """Eigenvalues of seed 2's A − Ke C, 1/s."""
-        return np.linalg.eigvals(self.A - self.Ke @ self.C)
+        """Eigenvalues of Nascimento (2021)'s A − Ke C, 1/s."""
+        return feedback_eigenvalues(self.A, self.Ke, self.C)
 
 
-# --------------------------------------------------------------------------------------------
-# Step responses, linear and on the bench (for tests and scripts/quanser_report.py)
-# --------------------------------------------------------------------------------------------
+# Step responses of the design on linear plants (the bench's: ballbeam_apps.reports.quanser)
 
 
 @dataclass(frozen=True)
@@ -370,36 +368,10 @@ class StepRun:
     """Why the episode ended early, or "" (bench runs)."""
 
 
-def _metrics(t: Matrix, x: Matrix, amplitude: float) -> tuple[float, float]:
-    from ballbeam_env.metrics import step_metrics
-
-    m = step_metrics(t, x, 0.0, amplitude, band=SEED2_SPEC.band)
+def step_run_metrics(t: Matrix, x: Matrix, amplitude: float) -> tuple[float, float]:
+    """Overshoot (fraction) and 2 % settling time (s) of a step of ``amplitude`` from 0 at t[0]."""
+    m = step_metrics(t, x, 0.0, amplitude, band=NASCIMENTO_SPEC.band)
     return m.overshoot, m.settling_time
-
-
-def bench_linear_model(bench: Any) -> tuple[float, float]:
-    """The BB01's linearised ball dynamics in seed 2's convention, r̈ = a α + κ α̈.
-
-    Parameters
-    ----------
-    bench : BenchParams
-        ``bench_params("quanser")`` (or ``env.unwrapped.physics.params``).
-
-    Returns
-    -------
-    a : float
-        m/s²/rad: −g / (1 + 2R²/(5r²)), r the rolling radius on the two rods (−6.40; seed 2's
-        flat track has r = R: −5g/7 = −7.007).
-    kappa : float
-        m/rad: (h + J/(m r)) / (1 + 2R²/(5r²)), h the ball's centre above the pivot axis: the
-        beam's angular acceleration pushes the ball along it (the Lagrangian of
-        :func:`controllers.bench_state_feedback.rotation_coupling`, in seed 2's sign), +0.026.
-        Seed 2's Lagrangian puts the ball on the pivot's axis (h = 0) and drops J α̈/r.
-    """
-    ball = bench.ball
-    ratio = bench.rolling_radius_ratio
-    lever = bench.ball_rest_z + ball.inertia / (ball.mass * ball.rolling_radius)
-    return -bench.gravity / ratio, lever / ratio
 
 
 def linear_step(
@@ -411,34 +383,32 @@ def linear_step(
     duration: float = 8.0,
     dt: float = 1e-3,
 ) -> StepRun:
-    """Seed 2's design (default gains) on a linear plant r̈ = a α + κ α̈, α̈ = u.
+    """Nascimento (2021)'s design (default gains) on a linear plant r̈ = a α + κ α̈, α̈ = u.
 
     Parameters
     ----------
     method : {"place", "lqr"}
-        Seed 2's third pole set or its Q = diag(1, 0, 1, 0), R = 0.002 LQR.
+        Nascimento (2021)'s third pole set or its Q = diag(1, 0, 1, 0), R = 0.002 LQR.
     a : float, optional
-        m/s²/rad; default seed 2's own −7.007 (its simulation).
+        m/s²/rad; default Nascimento (2021)'s own −7.007 (its simulation).
     kappa : float
-        m/rad, the push of α̈ on the ball (0 in seed 2).
+        m/rad, the push of α̈ on the ball (0 in Nascimento (2021)).
     observer : bool
-        Feed back seed 2's observer (designed on its own model) instead of the true state.
+        Feed back the paper's observer (designed on its own model) instead of the true state.
     amplitude, duration, dt : float
         Step, m; record length and sample period, s.
     """
-    import control
-
-    _choice("method", method, METHODS)
+    choice("method", method, METHODS)
     A, B, C, _ = linear_model("quanser")  # noqa: N806
-    design = SEED2_PLACE if method == "place" else SEED2_LQR
+    design = NASCIMENTO_PLACE if method == "place" else NASCIMENTO_LQR
     K = design_gain(design, A, B)  # noqa: N806
-    N = seed_reference_gain(K)  # noqa: N806
+    N = paper_reference_gain(K)  # noqa: N806
     Ap = A.copy()  # noqa: N806
     if a is not None:
         Ap[1, 2] = a
     Bp = np.array([[0.0], [kappa], [0.0], [1.0]])  # noqa: N806
     if observer:
-        Ke = observer_gain(A, C, SEED2_OBSERVER_POLES)  # noqa: N806
+        Ke = observer_gain(A, C, NASCIMENTO_OBSERVER_POLES)  # noqa: N806
         acl = np.block([[Ap, -Bp @ K], [Ke @ C, A - B @ K - Ke @ C]])
         bcl = np.vstack([Bp * N, B * N])
         ccl = np.hstack([C, np.zeros((1, 4))])
@@ -449,88 +419,8 @@ def linear_step(
         control.ss(acl, bcl, ccl, 0.0), T=t, U=np.full(t.size, amplitude)
     )
     x = np.asarray(resp.outputs, dtype=float).reshape(-1)
-    mp, ts = _metrics(t, x, amplitude)
+    mp, ts = step_run_metrics(t, x, amplitude)
     return StepRun(t=t, x=x, amplitude=amplitude, overshoot=mp, settling_time=ts)
-
-
-def bench_step(
-    method: str,
-    amplitude: float = 0.05,
-    duration: float = 8.0,
-    seed: int = 0,
-    rolling_resistance: float | None = None,
-    env_kwargs: dict[str, Any] | None = None,
-    controller_kwargs: dict[str, Any] | None = None,
-) -> StepRun:
-    """Seed 2's design on ``BallBeamQuanser-v0``: a step from the middle of the beam.
-
-    The ball starts at rest in the middle, the reference is ``amplitude`` from t = 0.
-
-    Parameters
-    ----------
-    method : {"place", "lqr"}
-    amplitude : float
-        m, the step (within the sensed travel, 0.18 m).
-    duration : float
-        s, the record.
-    seed : int
-        The episode's seed (the track's noise).
-    rolling_resistance : float, optional
-        Overrides the bench's c_rr (``BenchParams.rolling_resistance``, low trust).
-    env_kwargs, controller_kwargs : dict, optional
-        Passed to ``gymnasium.make`` and to the controller.
-    """
-    import gymnasium
-
-    import ballbeam_env  # noqa: F401 - registers the ids
-
-    kwargs = {
-        "reference": "constant",
-        "reference_kwargs": {"value": amplitude},
-        "reset_noise_scale": 0.0,
-        **(env_kwargs or {}),
-    }
-    env = gymnasium.make("BallBeamQuanser-v0", **kwargs)
-    plant = env.unwrapped
-    ctrl = QuanserStateFeedback(env, method, **(controller_kwargs or {}))
-    obs, info = env.reset(seed=seed)
-    if rolling_resistance is not None:
-        plant.rolling_resistance = float(rolling_resistance)
-    physics = plant.physics
-    actuator = physics.model.actuator("servo").id
-    limit = float(physics.model.actuator_forcerange[actuator, 1])
-    low, high = ctrl.alpha_range
-    t, x = [0.0], [physics.ball_position()]
-    alpha_peak = speed_peak = 0.0
-    saturated = clamped = 0
-    n = int(round(duration / plant.dt))
-    terminated = ""
-    for _ in range(n):
-        obs, _, term, trunc, info = env.step(ctrl.act(obs, info))
-        t.append(info["t"])
-        x.append(info["x"])
-        alpha_peak = max(alpha_peak, abs(info["theta"]))
-        speed_peak = max(speed_peak, abs(physics.horn_rate()))
-        saturated += abs(float(physics.data.actuator_force[actuator])) >= 0.999 * limit
-        clamped += ctrl.generator[0] in (low, high)
-        if term or trunc:
-            terminated = info.get("termination", info.get("truncation", "ended"))
-            break
-    env.close()
-    ta, xa = np.array(t), np.array(x)
-    mp, ts = _metrics(ta, xa, amplitude) if not terminated else (math.nan, math.inf)
-    return StepRun(
-        t=ta,
-        x=xa,
-        amplitude=amplitude,
-        overshoot=mp,
-        settling_time=ts,
-        peak_beam_angle=alpha_peak,
-        peak_servo_speed=speed_peak,
-        voltage_saturated=saturated / max(len(t) - 1, 1),
-        generator_clamped=clamped,
-        terminated=terminated,
-    )
 
 
 QUANSER_KWARGS: tuple[str, ...] = (
@@ -553,10 +443,3 @@ def _make(env: Any, method: str, **kwargs: Any) -> QuanserStateFeedback:
             f"{unknown}; allowed: {list(QUANSER_KWARGS)}"
         )
     return QuanserStateFeedback(env, method, **kwargs)
-
-
-def _choice(name: str, value: object, allowed: Sequence[str]) -> None:
-    if value not in allowed:
-        raise ValueError(
-            f"{name}={value!r} is not valid; allowed values: {', '.join(map(repr, allowed))}"
-        )
