@@ -112,7 +112,8 @@ def bench_step(
     if run.terminated or run.truncated:
         info = run.last_info
         terminated = info.get("termination", info.get("truncation", "ended"))
-    t, x = run["t"], run["x"]
+    t, x = run["t"].copy(), run["x"]
+    t[0] = 0.0  # the step's start (the reset's info["t"] is the clock after its first physics step)
     mp, ts = step_run_metrics(t, x, amplitude) if not terminated else (math.nan, math.inf)
     # Per step (the reset's sample left out).
     force, clamped = run["actuator_force"][1:], run["clamped"][1:]

@@ -28,6 +28,7 @@ __all__ = [
     "paper_reference_gain",
     "place_gain",
     "reference_gain",
+    "siso_loop",
     "square_arg",
     "zoh",
 ]
@@ -339,6 +340,23 @@ def _lqr_problem(
 # --------------------------------------------------------------------------------------------
 
 
+def siso_loop(
+    what: str, A: ArrayLike, B: ArrayLike, C: ArrayLike, K: ArrayLike
+) -> tuple[Matrix, Matrix, Matrix, Matrix]:
+    """(A, B, C, K) as float arrays of a single-input single-output loop, or a ValueError."""
+    A_ = square_arg("A", A)
+    n = A_.shape[0]
+    B_ = matrix_arg("B", B)
+    C_ = matrix_arg("C", C)
+    K_ = np.asarray(K, dtype=float).reshape(1, -1)
+    if B_.shape != (n, 1) or C_.shape != (1, n) or K_.shape != (1, n):
+        raise ValueError(
+            f"{what} needs a SISO loop: B ({n}, 1), C (1, {n}), K (1, {n}); got "
+            f"B {B_.shape}, C {C_.shape}, K {K_.shape}"
+        )
+    return A_, B_, C_, K_
+
+
 def paper_reference_gain(K: ArrayLike) -> float:
     """Reference gain of Nascimento (2021) Eq. 3.26: K₁, the gain on the first state.
 
@@ -382,16 +400,8 @@ def reference_gain(A: ArrayLike, B: ArrayLike, C: ArrayLike, K: ArrayLike) -> fl
         If the system is not single-input single-output, A − B K is singular, or the loop
         has no DC gain to scale.
     """
-    A_ = square_arg("A", A)
+    A_, B_, C_, K_ = siso_loop("reference_gain", A, B, C, K)
     n = A_.shape[0]
-    B_ = matrix_arg("B", B)
-    C_ = matrix_arg("C", C)
-    K_ = np.asarray(K, dtype=float).reshape(1, -1)
-    if B_.shape != (n, 1) or C_.shape != (1, n) or K_.shape != (1, n):
-        raise ValueError(
-            f"reference_gain needs a SISO loop: B ({n}, 1), C (1, {n}), K (1, {n}); got "
-            f"B {B_.shape}, C {C_.shape}, K {K_.shape}"
-        )
     acl = A_ - B_ @ K_
     if np.linalg.matrix_rank(acl) < n:
         raise ValueError("A - B K is singular: the closed loop has a pole at 0")

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ballbeam_env.metrics import step_metrics
-from controllers.state_feedback.design import matrix_arg, square_arg
+from controllers.state_feedback.design import matrix_arg, siso_loop, square_arg
 
 __all__ = ["StepSimulation", "closed_loop", "observer_error_settling", "simulate_step"]
 
@@ -53,16 +53,8 @@ def closed_loop(
     control.StateSpace
         Input r_ref (m); outputs y = r (m) and u (rad/s²); n or 2n states.
     """
-    A_ = square_arg("A", A)
+    A_, B_, C_, K_ = siso_loop("closed_loop", A, B, C, K)
     n = A_.shape[0]
-    B_ = matrix_arg("B", B)
-    C_ = matrix_arg("C", C)
-    K_ = np.asarray(K, dtype=float).reshape(1, -1)
-    if B_.shape != (n, 1) or C_.shape != (1, n) or K_.shape != (1, n):
-        raise ValueError(
-            f"closed_loop needs a SISO loop: B ({n}, 1), C (1, {n}), K (1, {n}); got "
-            f"B {B_.shape}, C {C_.shape}, K {K_.shape}"
-        )
     if not math.isfinite(float(N)):
         raise ValueError(f"N={N!r} must be finite")
     if Ke is None:

@@ -57,7 +57,7 @@ from controllers.state_feedback.design import (
     zoh,
 )
 from controllers.state_feedback.plants import linear_model
-from controllers.state_feedback.registry import register_preset_factory
+from controllers.state_feedback.registry import refuse_unknown, register_preset_factory
 from controllers.state_feedback.tables import (
     NASCIMENTO_DESIGNS,
     NASCIMENTO_OBSERVER_POLES,
@@ -436,10 +436,5 @@ QUANSER_KWARGS: tuple[str, ...] = (
 
 @register_preset_factory("quanser")
 def _make(env: Any, method: str, **kwargs: Any) -> QuanserStateFeedback:
-    unknown = sorted(set(kwargs) - set(QUANSER_KWARGS))
-    if unknown:
-        raise ValueError(
-            f"{method!r} controller on BallBeamQuanser-v0: unknown keyword argument(s) "
-            f"{unknown}; allowed: {list(QUANSER_KWARGS)}"
-        )
+    refuse_unknown(f"{method!r} controller on BallBeamQuanser-v0", kwargs, QUANSER_KWARGS)
     return QuanserStateFeedback(env, method, **kwargs)

@@ -18,7 +18,13 @@ from controllers.base import Controller, register_controller
 from controllers.state_feedback.bench_controller import BenchStateFeedback
 from controllers.state_feedback.bench_model import SUPPORTED_PRESETS
 
-__all__ = ["CONTROLLER_KWARGS", "PRESET_FACTORIES", "PRESET_MODULES", "register_preset_factory"]
+__all__ = [
+    "CONTROLLER_KWARGS",
+    "PRESET_FACTORIES",
+    "PRESET_MODULES",
+    "refuse_unknown",
+    "register_preset_factory",
+]
 
 CONTROLLER_KWARGS: tuple[str, ...] = (
     "tuning",
@@ -44,6 +50,13 @@ PRESET_FACTORIES: dict[str, PresetFactory] = {}
 
 PRESET_MODULES: dict[str, str] = {"quanser": "controllers.state_feedback.quanser"}
 """The module that registers a preset's factory (imported on first use)."""
+
+
+def refuse_unknown(what: str, kwargs: dict[str, Any], allowed: tuple[str, ...]) -> None:
+    """Refuse keyword arguments a controller does not take, naming them and the allowed ones."""
+    unknown = sorted(set(kwargs) - set(allowed))
+    if unknown:
+        raise ValueError(f"{what}: unknown keyword argument(s) {unknown}; allowed: {list(allowed)}")
 
 
 def register_preset_factory(preset: str) -> Callable[[PresetFactory], PresetFactory]:
@@ -82,12 +95,7 @@ def _make(env: Any, method: str, **kwargs: Any) -> Controller:
         raise ValueError(
             f"preset={preset!r} has no {method!r} controller; allowed values: {served}"
         )
-    unknown = sorted(set(kwargs) - set(CONTROLLER_KWARGS))
-    if unknown:
-        raise ValueError(
-            f"{method!r} controller: unknown keyword argument(s) {unknown}; allowed: "
-            f"{list(CONTROLLER_KWARGS)}"
-        )
+    refuse_unknown(f"{method!r} controller", kwargs, CONTROLLER_KWARGS)
     return BenchStateFeedback(env, method, **kwargs)
 
 

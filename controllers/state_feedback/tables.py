@@ -99,55 +99,25 @@ class NascimentoDesign:
     """The paper's own verdict on the specifications (Mp < 10 %, ts < 4 s)."""
 
 
-def _place(
+def _design(
+    method: Literal["place", "lqr"],
+    source: str,
     key: str,
-    where: str,
-    poles: tuple[complex, ...],
-    gain: tuple[str, ...],
-    mp: float,
-    mp_text: str,
-    ts: float,
-    ts_text: str,
+    read: tuple[float | None, str, float, str],
     meets: bool,
+    **design: object,
 ) -> NascimentoDesign:
+    mp, mp_text, ts, ts_text = read
     return NascimentoDesign(
         key=key,
-        method="place",
-        source=f"§5.2 {where}",
-        poles=poles,
-        printed_gain=gain,
+        method=method,
+        source=source,
         read_overshoot=mp,
         read_overshoot_text=mp_text,
         read_settling_time=ts,
         read_settling_text=ts_text,
         paper_meets_specs=meets,
-    )
-
-
-def _lqr(
-    key: str,
-    where: str,
-    q: tuple[float, ...],
-    r: float,
-    eig: tuple[str, ...],
-    mp: float | None,
-    mp_text: str,
-    ts: float,
-    ts_text: str,
-    meets: bool,
-) -> NascimentoDesign:
-    return NascimentoDesign(
-        key=key,
-        method="lqr",
-        source=f"§5.3 {where}",
-        q_diag=q,
-        r=r,
-        printed_eigenvalues=eig,
-        read_overshoot=mp,
-        read_overshoot_text=mp_text,
-        read_settling_time=ts,
-        read_settling_text=ts_text,
-        paper_meets_specs=meets,
+        **design,  # type: ignore[arg-type]
     )
 
 
@@ -201,7 +171,16 @@ _LQR_ROWS = (
 # fmt: on
 
 NASCIMENTO_DESIGNS: tuple[NascimentoDesign, ...] = tuple(
-    [_place(*row) for row in _PLACE_ROWS] + [_lqr(*row) for row in _LQR_ROWS]
+    [
+        _design("place", f"§5.2 {where}", key, tuple(read), meets, poles=poles, printed_gain=gain)
+        for key, where, poles, gain, *read, meets in _PLACE_ROWS
+    ]
+    + [
+        _design(
+            "lqr", f"§5.3 {where}", key, tuple(read), meets, q_diag=q, r=r, printed_eigenvalues=eig
+        )
+        for key, where, q, r, eig, *read, meets in _LQR_ROWS
+    ]
 )
 """Nascimento (2021)'s twelve designs. Readings are the paper's words about its figures (§5.2,
 §5.3): "em torno de" = ≈. For Table 2–3's blue/green lines and Table 4 the paper only says the
