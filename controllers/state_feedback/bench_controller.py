@@ -86,7 +86,7 @@ class BenchStateFeedback(Controller):
     """Nascimento (2021)'s pole placement or LQR, with an observer or Kalman filter, on the bench.
 
     Build it with ``make_controller("place", env, **kwargs)`` or
-    ``make_controller("lqr", env, **kwargs)``; the module docstring derives the design. Reads
+    ``make_controller("lqr", env, **kwargs)``; ``docs/controllers.md`` derives the design. Reads
     ``obs_mode="sensor"`` (default), ``"adc"`` (runs the firmware's sensor stages itself) and
     ``"state"``.
 
@@ -132,11 +132,12 @@ class BenchStateFeedback(Controller):
     model : BenchModel
         The plant's numbers.
     Phi, Gamma : ndarray, shapes (5, 5), (5, 1)
-        Design model (:func:`design_model`).
+        Design model (:func:`~controllers.state_feedback.bench_model.design_model`).
     K : ndarray, shape (1, 5)
         Feedback gain, u = −K (z − z_ss), u in rad/s².
     Phi_a, Gamma_a, C_a : ndarray
-        Estimator model (:func:`observer_model`), n_w = 4 + max(D − 1, 0) states.
+        Estimator model (:class:`~controllers.state_feedback.estimator.BenchEstimator`),
+        n_w = 4 + max(D − 1, 0) states.
     L : ndarray, shape (n_w, p)
         Estimator gain (prediction form for D ≥ 1, current form for D = 0).
     requested_poles : ndarray, shape (5,), complex, or None

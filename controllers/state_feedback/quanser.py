@@ -137,7 +137,7 @@ class QuanserStateFeedback(Controller):
     """Nascimento (2021)'s pole placement or LQR with its observer, on ``BallBeamQuanser-v0``.
 
     Build it with ``make_controller("place", env)`` or ``make_controller("lqr", env)`` on a
-    ``BallBeamQuanser-v0``; the module docstring gives the design.
+    ``BallBeamQuanser-v0``; the module's docstring gives the design.
 
     Parameters
     ----------
