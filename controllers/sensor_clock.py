@@ -3,10 +3,9 @@
 A GP2Y0A21YK0F holds its output between updates, one every P ≈ 38 ms on its own oscillator
 (Côrte Real (2021) §2.3.2.2.3; datasheet 38.3 ± 9.6 ms), and each update shows the distance
 measured over the LED burst that followed the previous one (datasheet timing chart, Côrte Real
-(2021) Fig. 13). The
-firmware samples at the start of every 20 ms frame, so a reading is 0–P older than its update,
-plus the update's own age: P less the burst's centre. A controller that assumes the mean age
-misplaces a ball moving at 1 m/s by up to ±20 mm.
+(2021) Fig. 13). The firmware samples at the start of every 20 ms frame, so a reading is 0–P
+older than its update, plus the update's own age: P less the burst's centre. A controller that
+assumes the mean age misplaces a ball moving at 1 m/s by up to ±20 mm.
 
 The reading itself says when updates happen: the mode-filtered code can change only in a frame
 in which the unit updated (``tests/test_sensors.py``), though an update often leaves the code
