@@ -154,13 +154,11 @@ def observer_gain(A: ArrayLike, C: ArrayLike, poles: ArrayLike) -> Matrix:
 
     Parameters
     ----------
-    A : array_like, shape (n, n)
-        Dynamics matrix.
-    C : array_like, shape (p, n)
-        Output matrix.
+    A, C : array_like, shapes (n, n) and (p, n)
+        Dynamics and output matrices.
     poles : array_like, shape (n,)
-        Desired eigenvalues of A − Ke C, 1/s; conjugate pairs; values may repeat
-        (Nascimento (2021)'s −8, −8, −10, −10).
+        Desired eigenvalues of A − Ke C, 1/s, as for :func:`place_gain` (Nascimento (2021)'s
+        −8, −8, −10, −10 repeat).
 
     Returns
     -------
