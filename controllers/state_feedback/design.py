@@ -257,14 +257,10 @@ def dlqr_gain(
 
     Parameters
     ----------
-    Phi : array_like, shape (n, n)
-        Transition matrix.
-    Gamma : array_like, shape (n, m)
-        Input matrix.
-    Q : array_like, shape (n, n)
-        State weight, symmetric positive semi-definite.
-    R : array_like, shape (m, m), or float when m = 1
-        Input weight, symmetric positive definite.
+    Phi, Gamma : array_like, shapes (n, n) and (n, m)
+        Transition and input matrices.
+    Q, R : array_like
+        Weights as for :func:`lqr_gain`.
 
     Returns
     -------
