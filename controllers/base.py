@@ -73,7 +73,7 @@ CONTROLLERS: dict[str, Callable[..., Controller]] = {}
 
 BUILTIN_MODULES: tuple[str, ...] = (
     "controllers.firmware.pd",
-    "controllers.bench_state_feedback",
+    "controllers.state_feedback",
     "controllers.ppo",  # imports torch only when a policy is loaded
 )
 """The modules whose import registers the shipped controllers. They are named, not imported,
