@@ -52,9 +52,11 @@ def is_policy_path(spec: str) -> bool:
 
 def registered_controllers() -> dict[str, Callable[..., Any]]:
     """The controller registry with the built-in controllers loaded: name -> factory."""
+    from controllers import CONTROLLERS
     from controllers.base import available_controllers
 
-    return available_controllers()
+    available_controllers()  # loads the shipped controllers into the registry
+    return dict(CONTROLLERS)
 
 
 def build_controller(spec: str, env: Any) -> Any:
