@@ -1,6 +1,6 @@
 """Kill and rerun: a ``ballbeam train`` or ``ballbeam bench`` killed mid-run (SIGKILL, no
 clean-up) leaves every output it had finished intact and no half-written file, and a rerun
-resumes from them instead of starting over (issue 10).
+resumes from them instead of starting over.
 """
 
 from __future__ import annotations

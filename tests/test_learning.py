@@ -1,4 +1,4 @@
-"""Learned policies (issue 7): smoke training and resume, the shipped policy, bad checkpoints.
+"""Learned policies: smoke training and resume, the shipped policy, bad checkpoints.
 
 CI-sized: a few hundred training steps, short rollouts. The long-training performance is not
 asserted here; it is the measured table of docs/learning.md.
@@ -284,7 +284,7 @@ def test_shipped_policy_keeps_the_ball_for_10_s_of_the_square_test() -> None:
 
 
 def test_shipped_policy_lands_the_square_steps_within_the_target() -> None:
-    """Issue 7 on the square test of Côrte Real (2021) (reset seed 1, the evaluation's): the
+    """The target on the square test of Côrte Real (2021) (reset seed 1, the evaluation's): the
     first three 350 mm steps (at 10, 20 and 30 s) settle within 2 % in 1.5 s (measured 1.30,
     1.32 and 1.42 s; all five: 1.29-1.42 s) and over the 35 s the mean |e| is at least 25 %
     below the PD's."""

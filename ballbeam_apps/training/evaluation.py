@@ -62,7 +62,7 @@ EVAL_CASES = (
     EvalCase("sine", "sine", 1),  # Côrte Real (2021) §5.2: 10 s period, 200 mm
     EvalCase("random_steps", "random_steps", 1),
 )
-"""The issue's tests on the full bench without randomisation (reset seed 1, 60 s each)."""
+"""The evaluation tests on the full bench without randomisation (reset seed 1, 60 s each)."""
 
 SELECTION_SEED0 = 500
 """First reset seed of the randomised benches the training callback selects on (``eval_randomized``

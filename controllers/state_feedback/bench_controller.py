@@ -475,19 +475,8 @@ class BenchStateFeedback(Controller):
         z[k+1] = Φ z[k] + Γ u[k], u[k] = −K (z[k] − z_ss(r[k])) (the control law of
         :meth:`act` with a perfect estimate, no offset δ and no clamps), from the ball at rest
         at ``x0`` with the servo level. With a reference model the plant tracking it exactly
-        is the model itself: its response, clamps included.
-
-        Parameters
-        ----------
-        x_ref : sequence of float, shape (n,)
-            m: the reference of each frame, as ``info["x_ref"]`` hands it to :meth:`act`.
-        x0 : float
-            m: the ball's start.
-
-        Returns
-        -------
-        ndarray, shape (n,)
-            m: the ball's position at the end of each frame.
+        is the model itself: its response, clamps included. Arguments and result as
+        :meth:`controllers.base.LinearDesign.linear_response` (m, one value per frame).
         """
         r = np.asarray(x_ref, dtype=float)
         A_cl = self.Phi - self.Gamma @ self.K  # noqa: N806
