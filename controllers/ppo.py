@@ -20,8 +20,10 @@ wrapper uses) and, for a recurrent policy, the LSTM state; :meth:`LearnedControl
 clears both. Normalisation is applied here exactly as ``VecNormalize`` does in training
 (``clip((obs − mean)/sqrt(var + eps), ±clip_obs)``), with frozen statistics.
 
-torch and stable-baselines3 are imported only when a policy is loaded, so that importing
-``controllers`` stays cheap.
+A PPO policy acts in NumPy (:mod:`controllers.numpy_policy`, ``backend="numpy"``, the
+default): evaluating the shipped policy needs neither torch nor stable-baselines3, and its
+actions equal torch's within float32 rounding. ``backend="torch"`` runs stable-baselines3's own
+``predict``; RecurrentPPO and SAC always do. torch and stable-baselines3 are imported only then.
 """
 
 from __future__ import annotations
@@ -36,7 +38,9 @@ from typing import Any
 
 import numpy as np
 
+from ballbeam_env.checks import choice
 from controllers.base import Controller, register_controller
+from controllers.numpy_policy import NumpyActor
 
 __all__ = [
     "DEFAULT_POLICY",
@@ -55,6 +59,8 @@ POLICY_FORMAT = "ballbeam-policy/1"
 DEFAULT_POLICY = "ppo_ballbeam.zip"
 """File name of the shipped policy in ``controllers/policies/``."""
 ALGORITHMS = ("ppo", "ppo_lstm", "sac")
+BACKENDS = ("numpy", "torch")
+"""How a PPO policy computes its action: in NumPy (default) or through stable-baselines3."""
 BASE_CONTROLLERS: tuple[str, ...] = ("pd", "lqr_bench", "lqr_fast")
 """A residual policy's base controllers, by their registered names (``make_controller``):
 ``"pd"``: the firmware PD of Côrte Real (2021); ``"lqr_bench"``: the LQR of Nascimento (2021)
@@ -318,6 +324,8 @@ class LearnedController(Controller):
         policy, :func:`default_policy_path`.
     n_stack : int, optional
         If given, the stack size the caller expects; a checkpoint with another is refused.
+    backend : {"numpy", "torch"}
+        How a PPO policy computes its action (:data:`BACKENDS`); other algorithms use torch.
 
     Raises
     ------
@@ -330,7 +338,14 @@ class LearnedController(Controller):
 
     name = "ppo"
 
-    def __init__(self, env: Any, path: str | Path | None = None, n_stack: int | None = None):
+    def __init__(
+        self,
+        env: Any,
+        path: str | Path | None = None,
+        n_stack: int | None = None,
+        backend: str = "numpy",
+    ):
+        self.backend = choice("backend", backend, BACKENDS)
         self.path = Path(path) if path is not None else default_policy_path()
         card = load_policy_card(self.path)
         self.card = card
@@ -354,8 +369,13 @@ class LearnedController(Controller):
             )
         self.layout = layout
         self._mean, self._scale, self._clip = _normalizer(card, self.path, layout)
-        model = _load_model(self.algo, self.path)
-        shape = tuple(model.observation_space.shape)
+        self._actor: NumpyActor | None = None
+        if self.algo == "ppo" and self.backend == "numpy":
+            self._actor = NumpyActor(self.path)
+            model, shape = None, (self._actor.input_size,)
+        else:
+            model = _load_model(self.algo, self.path)
+            shape = tuple(model.observation_space.shape)
         if shape != (layout.size,):
             raise ValueError(
                 f"policy {str(self.path)!r}: the model takes inputs of shape {shape} but its card "
@@ -383,6 +403,7 @@ class LearnedController(Controller):
         self.path = Path("<in-memory>")
         self.card = {"algo": algo, "layout": layout.to_dict(), "normalization": normalization}
         self.algo, self.layout, self.model = algo, layout, model
+        self.backend, self._actor = "torch", None
         self._mean, self._scale, self._clip = _normalizer(self.card, self.path, layout)
         self.history = ObservationHistory(layout)
         if layout.base is not None and env is None:
@@ -412,6 +433,8 @@ class LearnedController(Controller):
                 stacked, state=self._state, episode_start=self._episode_start, deterministic=True
             )
             self._episode_start = np.zeros((1,), dtype=bool)
+        elif self._actor is not None:
+            action = self._actor(stacked)
         elif self.algo == "ppo":
             action = self._ppo_action(stacked)
         else:

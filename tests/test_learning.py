@@ -249,7 +249,7 @@ def test_shipped_policy_acts_deterministically(env: gym.Env) -> None:
 
 
 def test_fast_ppo_path_equals_sb3_predict(env: gym.Env) -> None:
-    ctrl = make_controller("ppo", env)
+    ctrl = make_controller("ppo", env, backend="torch")
     assert ctrl.algo == "ppo"
     rng = np.random.default_rng(0)
     size = ctrl.model.observation_space.shape[0]
