@@ -9,6 +9,7 @@ already set (this only works if ``mujoco`` was not imported before). :class:`Ran
 
 from __future__ import annotations
 
+import importlib.metadata
 import os
 
 if not os.environ.get("MUJOCO_GL") and not (
@@ -23,7 +24,10 @@ from ballbeam_env.randomization import Randomization  # noqa: E402
 
 __all__ = ["Randomization", "__version__"]
 
-__version__ = "0.1.0"
+try:  # the installed distribution's version: pyproject.toml is its one source
+    __version__ = importlib.metadata.version("ballbeam")
+except importlib.metadata.PackageNotFoundError:  # pragma: no cover - a bare source tree
+    __version__ = "unknown"
 
 # 30 s episodes (1500 frames of 20 ms). The threshold: see docs/env.md ("reward threshold").
 register(

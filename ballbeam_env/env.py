@@ -70,7 +70,7 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
     A 30 mm steel ball rolls on the two edges of a 600 mm aluminium U-channel hinged at its centre
     (the UFPA bench of Côrte Real (2021)). A GS-5515MG servo tilts the beam within a ±20° stop; two
     Sharp GP2Y0A21YK0F IR sensors at the ends measure the ball, read by an Arduino's ADC. The task
-    is to make the ball follow a reference ``x_ref(t)``. Physics runs at 1 ms; the agent acts once
+    is to make the ball follow a reference ``x_ref(t)``. Physics runs at 2 ms; the agent acts once
     per 20 ms PWM frame, like the bench's firmware. The servo's flaws (frame hold, 0.5 µs pulse
     resolution, 8 µs dead band, 214 °/s slew, ±1.7° gear backlash, 4 °/m droop) and the sensors'
     flaws (39.4/37.5 ms sample-and-hold, one period of latency, LED spikes, 19.5 mV steps,

@@ -2,7 +2,7 @@
 
 The constants of lines 31–41, the mode filter, the calibration mapping with the firmware's own
 tables, the validity test and the handover/fusion between the two sensors. The firmware port
-(:mod:`controllers.pd_predictor`) and the Gymnasium environment import these; each has a scalar
+(in the controllers package) and the Gymnasium environment import these; each has a scalar
 form with the firmware's exact arithmetic (avr-gcc ``float`` = IEEE binary32, evaluated here
 with :class:`numpy.float32`, one rounding per C operation, in C's order) and a vectorised form
 built on the same code.

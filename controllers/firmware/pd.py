@@ -69,7 +69,7 @@ class PDController(Controller):
         if plant.physics.params.servo_model != "gs5515mg":
             raise ValueError(
                 f"preset={preset!r}: the pd controller drives the GS-5515MG's pulse path of "
-                "the UFPA bench (Côrte Real 2021); allowed values: ['ufpa']"
+                "the UFPA bench of Côrte Real (2021); allowed values: ['ufpa']"
             )
         unknown = sorted(set(tunables) - set(PD_TUNABLES))
         if unknown:

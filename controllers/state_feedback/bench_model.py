@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from controllers.pd_predictor import FirmwareParams
+from controllers.firmware.params import FirmwareParams
 from controllers.state_feedback.design import zoh
 from controllers.state_feedback.plants import rotation_coupling
 
