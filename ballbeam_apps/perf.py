@@ -31,6 +31,7 @@ import ballbeam_env  # noqa: F401 - chooses MUJOCO_GL, which mujoco reads when i
 import mujoco
 import numpy as np
 
+from ballbeam_apps.help_format import DefaultsHelpFormatter
 from ballbeam_env.callbacks import callbacks_suspended
 from ballbeam_env.env import BallBeamEnv
 
@@ -248,14 +249,20 @@ def measure_ppo(total_steps: int) -> tuple[float, float] | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="ballbeam perf", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="ballbeam perf",
+        description="How fast the bench runs, side by side in one run.",
+        formatter_class=DefaultsHelpFormatter,
+    )
     parser.add_argument("--seconds", type=float, default=20.0, help="simulated s per round")
     parser.add_argument(
         "--rounds", type=int, default=9, help="interleaved rounds; each case keeps its best"
     )
-    parser.add_argument("--skip-render", action="store_true")
-    parser.add_argument("--skip-ppo", action="store_true")
-    parser.add_argument("--ppo-steps", type=int, default=16384)
+    parser.add_argument("--skip-render", action="store_true", help="no offscreen render figure")
+    parser.add_argument("--skip-ppo", action="store_true", help="no PPO training throughput")
+    parser.add_argument(
+        "--ppo-steps", type=int, default=16384, help="env steps of the PPO throughput run"
+    )
     args = parser.parse_args(argv)
     if not args.seconds > 0:
         parser.error("--seconds must be > 0")

@@ -69,7 +69,9 @@ def test_explicit_hyperparams_path_missing_is_named(tmp_path: Path) -> None:
 # --- smoke training and resume -------------------------------------------------------------
 
 
-def test_smoke_training_writes_checkpoint_and_resumes(tmp_path: Path) -> None:
+def test_smoke_training_writes_checkpoint_and_resumes(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
     common = [
         "--algo", "ppo", "--n-envs", "1", "--vec-env", "dummy", "--seed", "3",
         "--log-dir", str(tmp_path), "--run-name", "smoke", "--no-eval", "--no-progress",
@@ -87,7 +89,12 @@ def test_smoke_training_writes_checkpoint_and_resumes(tmp_path: Path) -> None:
     # Starting again over existing checkpoints without --resume is refused.
     with pytest.raises(SystemExit, match="--resume"):
         training.main([*common, "--timesteps", "4096"])
-    assert training.main([*common, "--timesteps", "4096", "--resume"]) == 0
+    capsys.readouterr()
+    assert training.main([*common, "--timesteps", "4096", "--resume", "-v", "1"]) == 0
+    # The start line says what runs: algorithm, configuration, steps, where it resumes, the folder.
+    start = capsys.readouterr().out.splitlines()[0]
+    assert start.startswith("ballbeam train: ppo on BallBeam-v0 (the installed")
+    assert "1 envs, seed 3), 4096 steps; from 2048 steps in" in start and "smoke" in start
     card = json.loads((tmp_path / "smoke" / "final" / "final_model.json").read_text())
     assert card["num_timesteps"] == 4096  # continued from 2048, not restarted
     assert card["layout"]["n_stack"] == 4

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from ballbeam_apps.files import atomic_write, save_atomic
+from ballbeam_apps.help_format import DefaultsHelpFormatter
 from ballbeam_apps.training.cards import export_policy, library_versions, make_card, save_model
 from ballbeam_apps.training.config import (
     ALGOS,
@@ -53,6 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="ballbeam train",
         description="Train a policy on BallBeam-v0 (full bench, domain randomisation).",
+        formatter_class=DefaultsHelpFormatter,
     )
     p.add_argument("--algo", choices=ALGOS, default="ppo", help="ppo (frame stack), ppo_lstm, sac")
     p.add_argument("--env", default=ENV_ID, help="environment id (the hyperparameter key)")
@@ -70,21 +72,41 @@ def build_parser() -> argparse.ArgumentParser:
         help="override hyperparameters, values in YAML (e.g. n_timesteps=2e6 gamma=0.99 "
         "env_kwargs.randomize=false)",
     )
-    p.add_argument("--timesteps", type=float, default=None, help="total steps (n_timesteps)")
-    p.add_argument("--n-envs", type=int, default=None, help="parallel environments (n_envs)")
-    p.add_argument("--vec-env", choices=("subproc", "dummy"), default=None)
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument(
+        "--timesteps", type=float, default=None, help="total steps (default: the yml's n_timesteps)"
+    )
+    p.add_argument(
+        "--n-envs", type=int, default=None, help="parallel environments (default: the yml's n_envs)"
+    )
+    p.add_argument(
+        "--vec-env",
+        choices=("subproc", "dummy"),
+        default=None,
+        help="worker processes or one process (default: the yml's vec_env, else subproc)",
+    )
+    p.add_argument("--seed", type=int, default=1, help="RNG seed of the run")
     p.add_argument("--log-dir", default="runs", help="parent folder of the run directory")
     p.add_argument("--run-name", default=None, help="default: {algo}_seed{seed}")
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
-    p.add_argument("--eval-freq", type=float, default=None, help="steps between evaluations")
-    p.add_argument("--checkpoint-freq", type=float, default=None, help="steps between saves")
+    p.add_argument(
+        "--eval-freq",
+        type=float,
+        default=None,
+        help="steps between evaluations (default: the yml's eval_freq)",
+    )
+    p.add_argument(
+        "--checkpoint-freq",
+        type=float,
+        default=None,
+        help="steps between saves (default: the yml's checkpoint_freq)",
+    )
     p.add_argument(
         "--max-wall",
         type=float,
         default=None,
         metavar="SECONDS",
-        help="stop training once the run's wall time reaches SECONDS (checked per rollout)",
+        help="stop training once the run's wall time reaches SECONDS (checked per rollout; "
+        "default: no limit)",
     )
     p.add_argument("--no-eval", action="store_true", help="no evaluation callback (smoke tests)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -95,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="after training, write the best model and its card (command, seed, steps, wall "
         "time, versions, scores) to PATH.zip / PATH.json",
     )
-    p.add_argument("-v", "--verbose", type=int, default=1)
+    p.add_argument("-v", "--verbose", type=int, default=1, help="0: silent; 1: start and end lines")
     return p
 
 
@@ -244,6 +266,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     with atomic_write(run_dir / "config.json") as f:
         f.write(json.dumps(config, indent=1, default=str))
 
+    if args.verbose:
+        source = args.hyperparams or "the installed ballbeam_apps.training.hyperparams"
+        budget = f", wall budget {args.max_wall:.0f} s" if args.max_wall else ""
+        start = f"from {checkpoint} steps" if checkpoint is not None else "new run"
+        print(
+            f"ballbeam train: {args.algo} on {run['env_id']} ({source}, {run['n_envs']} envs, "
+            f"seed {args.seed}), {n_timesteps} steps{budget}; {start} in {str(run_dir)!r}",
+            flush=True,
+        )
     set_random_seed(args.seed)
     raw, layout = _vec_env(args, hp, run)
     t_start = time.perf_counter()
