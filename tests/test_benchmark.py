@@ -237,7 +237,8 @@ def test_tiny_run_writes_every_output(tiny_run: tuple[Path, dict]) -> None:
     assert data["meta"]["episodes_run"] == 2 * variants
     md = (out / "benchmark.md").read_text(encoding="utf-8")
     assert "| **pd** |" in md and "| **lqr** |" in md and "G_mf theory" in md
-    assert "the costliest flaw" in md
+    assert "the costliest flaw" in md or "no flaw costs more than" in md  # ranked: see
+    # tests/test_benchmark_report.py for the ranking itself
     assert (out / "plots" / "square.png").stat().st_size > 10_000
     assert (out / "plots" / "flaws.png").stat().st_size > 5_000
     steps = list(csv.DictReader((out / "steps.csv").open(encoding="utf-8")))

@@ -120,9 +120,15 @@ def plot_spread(path: Path, scenario: Scenario, per_label: dict[str, list[float]
     ax = fig.subplots()
     labels = list(per_label)
     data = [per_label[k] or [math.nan] for k in labels]
-    ax.boxplot(data, tick_labels=labels, showmeans=True)
+    boxes = ax.boxplot(data, tick_labels=labels, showmeans=True)
     for i, values in enumerate(data, start=1):
         ax.plot(np.full(len(values), i), values, "o", color="0.3", ms=3, alpha=0.6)
+    ax.legend(
+        [boxes["medians"][0], boxes["means"][0], boxes["boxes"][0], ax.lines[-1]],
+        ["median", "mean", "quartiles (box), 1.5 IQR (whiskers)", "one bench"],
+        fontsize=8,
+        loc="upper right",
+    )
     ax.set_ylabel("mean |x − x_ref|, mm")
     ax.set_title(scenario.title)
     ax.grid(axis="y", alpha=0.3)

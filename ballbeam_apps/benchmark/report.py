@@ -99,8 +99,9 @@ def markdown(
     lines = [
         "# Benchmark results",
         "",
-        f"`{meta['command']}` — {meta['finished']}, wall time {meta['wall_s']:.0f} s "
-        f"({meta['episodes_run']} episodes simulated, {meta['episodes_cached']} from the cache)."
+        f"`{meta['command']}` — {meta['finished']}, wall time of this run {meta['wall_s']:.0f} s "
+        f"({meta['episodes_run']} episodes simulated, {meta['episodes_cached']} from the cache); "
+        f"{_simulation_time(meta)}."
         " Mean ± sample standard deviation over the seeds; episodes that lost the ball are "
         "counted in *lost* and left out of the other columns. Definitions: "
         "`docs/benchmark.md`.",
@@ -159,17 +160,33 @@ def _flaw_table(rows: list[dict[str, Any]], flaw_costs: dict[str, dict[str, Any]
         lines.append(f"| {variant} | " + " | ".join(cells) + " |")
     lines.append("")
     for label in labels:
-        worst = flaw_costs.get(label, {}).get("costliest")
-        if worst:
-            cost = flaw_costs[label]["variants"][worst]
-            lines.append(
-                f"- **{label}**: the costliest flaw is `{worst.removeprefix('no_')}` "
-                f"({fmt(cost['cost_fraction'] * 100, 0)} % of its IAE"
-                + (f", {cost['losses_saved']} ball losses" if cost["losses_saved"] > 0 else "")
-                + ")."
-            )
+        if label in flaw_costs:
+            lines.append(f"- **{label}**: {flaw_verdict(flaw_costs[label])}.")
     lines += ["", "![flaws](plots/flaws.png)", ""]
     return lines
+
+
+def _simulation_time(meta: dict[str, Any]) -> str:
+    seconds = meta.get("episodes_wall_s")
+    if seconds is None:
+        return "simulation time unknown"
+    return f"the episodes' simulation took {seconds:.0f} s of worker time"
+
+
+def flaw_verdict(costs: dict[str, Any]) -> str:
+    """One controller's flaw ranking in words (``scoring.flaw_costs``' entry)."""
+    worst = costs.get("costliest")
+    if worst is None:
+        top = costs.get("max_cost_fraction", math.nan)
+        bound = max(1, math.ceil(top * 100)) if math.isfinite(top) else 1
+        return f"no flaw costs more than {bound} % of its IAE or saves a ball when switched off"
+    cost = costs["variants"][worst]
+    text = f"the costliest flaw is {worst.removeprefix('no_')} "
+    text += f"({fmt(cost['cost_fraction'] * 100, 0)} % of its IAE"
+    saved = cost["losses_saved"]
+    if saved > 0:
+        text += f"; switching it off saves {saved} lost ball{'s' if saved > 1 else ''}"
+    return text + ")"
 
 
 def csv_text(rows: list[dict[str, Any]]) -> str:
@@ -227,15 +244,12 @@ def summary_text(results: dict[str, Any], out: Path) -> str:
             parts.append(f"act {fmt(row['act_time_us'], 0)} µs")
         lines.append(f"  {name:<22} {row['controller']:<10} " + ", ".join(parts))
     for label, costs in results["flaw_costs"].items():
-        if costs["costliest"]:
-            c = costs["variants"][costs["costliest"]]
-            lines.append(
-                f"  costliest flaw for {label}: {costs['costliest'].removeprefix('no_')} "
-                f"({fmt(c['cost_fraction'] * 100, 0)} % of its IAE)"
-            )
+        lines.append(f"  {label}: {flaw_verdict(costs)}")
     meta = results["meta"]
     lines.append(
-        f"  wall time {meta['wall_s']:.1f} s; table {out / 'benchmark.md'}, "
+        f"  wall time {meta['wall_s']:.1f} s ({meta['episodes_run']} episodes simulated, "
+        f"{meta['episodes_cached']} cached; {_simulation_time(meta)}); "
+        f"table {out / 'benchmark.md'}, "
         f"plots {out / 'plots'}, "
         + (f"videos {out / 'videos'}" if results["videos"] else "no videos")
     )

@@ -264,6 +264,10 @@ def _run(config: BenchmarkConfig, argv: Sequence[str] | None) -> dict[str, Any]:
             "versions": versions(VERSIONS_OF),
             "cpu_count": os.cpu_count(),
         }
+        # The simulation's own cost, the same on a cached rerun: each episode's loop wall time
+        # (one worker each), summed over the distinct episodes scored.
+        walls = {r["key"]: r["wall_s"] for r in results["episodes"] if r.get("wall_s") is not None}
+        meta["episodes_wall_s"] = float(sum(walls.values()))
         results["meta"] = meta
         results["videos"] = [p for j in jobs_video for p in j.outputs]
         _write_outputs(out, results, config, rows, cache_dir)

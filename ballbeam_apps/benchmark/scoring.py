@@ -252,12 +252,18 @@ def aggregate(episode_rows: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+COSTLY_FRACTION = 0.01
+"""A flaw is named the costliest only if it costs at least this fraction of the IAE (or balls)."""
+
+
 def flaw_costs(summary: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """Per controller: each variant's IAE change against nominal, and the costliest flaw.
 
     The cost of a flaw is how much of the nominal IAE goes away when it alone is switched off,
-    ``(IAE_nominal − IAE_without) / IAE_nominal`` (paired: the same seeds). A flaw that, once
-    removed, stops ball losses is charged for the losses first.
+    ``(IAE_nominal − IAE_without) / IAE_nominal`` (paired: the same seeds). A lost ball is the
+    worst outcome: a flaw that, once removed, stops ball losses is charged for the losses
+    first. ``costliest`` is None when no flaw saves a ball or :data:`COSTLY_FRACTION` of the
+    IAE; ``max_cost_fraction`` is then the largest cost measured.
     """
     result: dict[str, dict[str, Any]] = {}
     flaws = [r for r in summary if r["scenario"] == "flaws"]
@@ -286,7 +292,16 @@ def flaw_costs(summary: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             return (item[1]["losses_saved"], cost if math.isfinite(cost) else -math.inf)
 
         worst = max(singles.items(), key=rank)[0] if singles else None
-        result[label] = {"nominal_iae_m_s": base, "variants": costs, "costliest": worst}
+        top = math.nan if worst is None else singles[worst]["cost_fraction"]
+        if worst is not None and singles[worst]["losses_saved"] <= 0:
+            if not (math.isfinite(top) and top >= COSTLY_FRACTION):
+                worst = None  # no flaw costs enough to name one
+        result[label] = {
+            "nominal_iae_m_s": base,
+            "variants": costs,
+            "costliest": worst,
+            "max_cost_fraction": top,
+        }
     return result
 
 
