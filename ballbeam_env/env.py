@@ -20,7 +20,7 @@ import numpy as np
 from gymnasium import spaces, utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
-from ballbeam_env.checks import choice, positive_int
+from ballbeam_env.checks import choice, flag, mapping, positive_int, real, real_array
 from ballbeam_env.params import bench_params
 from ballbeam_env.physics import BallBeamPhysics, asset_path
 from ballbeam_env.randomization import Randomization, draw_plant, sensor_unit_info
@@ -39,6 +39,7 @@ __all__ = ["BallBeamEnv", "RewardWeights", "Randomization", "tolerance"]
 SERVO_CHOICES = ("gs5515mg", "ideal")
 SENSOR_CHOICES = ("sharp", "ideal")
 OBS_MODES = ("sensor", "adc", "state")
+_ACTION = "a real number in [-1, 1], or an array of shape (1,) of one (int or float)"
 # Observation "sensor": index of each entry (documented in the class docstring).
 SENSOR_OBS_FIELDS = (
     "range_left",
@@ -97,7 +98,8 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
     The action of a step drives the servo during that step's 20 ms frame (pulse
     ``1860 µs + 10 µs/° · θ_cmd``, in 0.5 µs ticks as the firmware writes OCR1A). Out-of-range
     actions are clipped to [-1, 1] and counted in ``info["action_clipped"]``; NaN or infinite
-    actions raise ``ValueError``.
+    actions raise ``ValueError``, and so does anything but real numbers (a Python or NumPy int
+    or float, a list or array of one; not a bool, string, complex number, None or object).
 
     ``BallBeamQuanser-v0``: the same box, the SRV02's commanded angle θ_cmd = 56° · a (rad,
     + lowers the beam's +x end; Quanser's ±56° travel), held for the 2 ms sample.
@@ -279,10 +281,14 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
         choice("obs_mode", obs_mode, OBS_MODES)
         if render_mode is not None:  # choice() matches strings only against strings
             choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
-        if not isinstance(randomize, (bool, np.bool_)):
-            raise ValueError(f"randomize={randomize!r} must be True or False")
+        flag("randomize", randomize)
         positive_int("width", width, "(pixels)")
         positive_int("height", height, "(pixels)")
+        if render_mode is not None:  # the GL's largest buffer: refused here, not at render
+            from ballbeam_env.rendering.gl import check_frame_size
+
+            check_frame_size(int(width), int(height))
+        reference_kwargs = mapping("reference_kwargs", reference_kwargs) or None
         servo_cls, servo_params_cls = _SERVO_MODELS[bench.servo_model]
         sensor_cls, sensor_params_cls = _SENSOR_MODELS[bench.sensor_model]
         _typed("servo_params", servo_params, servo_params_cls)
@@ -293,15 +299,10 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
         self.physics = BallBeamPhysics(preset)
         if reset_noise_scale is None:
             reset_noise_scale = bench.reset_range
-        if not (
-            isinstance(reset_noise_scale, (int, float))
-            and math.isfinite(reset_noise_scale)
-            and 0.0 <= reset_noise_scale <= bench.sensed_travel
-        ):
-            raise ValueError(
-                f"reset_noise_scale={reset_noise_scale!r} must be a distance in metres within "
-                f"0..{bench.sensed_travel} (the sensed travel)"
-            )
+        what = f"a distance in metres within 0..{bench.sensed_travel} (the sensed travel)"
+        noise = real("reset_noise_scale", reset_noise_scale, what)
+        if not (math.isfinite(noise) and 0.0 <= noise <= bench.sensed_travel):
+            raise ValueError(f"reset_noise_scale={reset_noise_scale!r} must be {what}")
         cameras = [self.physics.model.camera(i).name for i in range(self.physics.model.ncam)]
         choice("camera_name", camera_name, tuple(cameras))
 
@@ -309,12 +310,13 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
         reference_kwargs = _scaled_reference_kwargs(reference, reference_kwargs, bench)
         self.reference = make_reference(reference, reference_kwargs, travel=bench.sensed_travel)
         self.randomize = bool(randomize)
-        self.reset_noise_scale = float(reset_noise_scale)
+        self.reset_noise_scale = noise
         self.reward_weights = reward_weights or RewardWeights()
         self.randomization = randomization or Randomization()
         if servo_params is None:
             servo_params = servo_params_cls.ideal() if servo == "ideal" else servo_params_cls()
         self.nominal_servo_params = servo_params
+        self.randomization.check_servo(servo_params)
         self.servo = servo_cls(self.physics, servo_params)
         self.sensors = sensor_cls(sensor_params, seed=0, bench=bench)
         self.nominal_ball_mass = float(self.physics.model.body("ball").mass[0])
@@ -428,7 +430,7 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
         return info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        a = np.asarray(action, dtype=np.float64)
+        a = real_array("action", action, _ACTION)
         if a.shape not in ((1,), ()):
             raise ValueError(f"action has shape {a.shape}; expected (1,) (or a scalar)")
         value = float(a.reshape(-1)[0])

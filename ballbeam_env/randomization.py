@@ -11,9 +11,12 @@ models (:meth:`ballbeam_env.sensors.SensorParams.randomized`,
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from ballbeam_env import checks
 
 if TYPE_CHECKING:  # the package exports Randomization: importing it must stay light (no MuJoCo)
     import mujoco
@@ -26,7 +29,16 @@ __all__ = ["Randomization", "draw_plant", "sensor_unit_info"]
 
 @dataclasses.dataclass(frozen=True)
 class Randomization:
-    """Per-episode domain randomisation ranges (``randomize=True``), uniform draws."""
+    """Per-episode domain randomisation ranges (``randomize=True``), uniform draws.
+
+    Checked when built (``ValueError`` naming the field), so that no draw can give a
+    non-physical bench: every number finite, every range ``(low, high)`` with low <= high
+    (two real numbers; a list or an array is kept as a tuple of floats), the fractions in
+    [0, 1) (a drawn mass, speed or efficiency stays > 0), the rolling resistance, dead band and
+    damping >= 0, the droop > 0, the backlash in [0, 10)° (what :class:`ServoParams` allows), the
+    switches True or False. :meth:`check_servo` checks the ranges against a bench's servo (the
+    SRV02's drawn efficiency at most 1).
+    """
 
     ball_mass_fraction: float = 0.05
     """± fraction of the 110 g ball (its radius, hence K, is measured with a caliper: kept)."""
@@ -59,6 +71,66 @@ class Randomization:
     srv02_damping: tuple[float, float] = (0.010, 0.020)
     """BB01: range of the SRV02's viscous damping B_eq, N·m·s/rad (Quanser's nominal 0.015;
     bearings and gear mesh vary). The position loop keeps its nominal tuning."""
+
+    def __post_init__(self) -> None:
+        for name in ("ball_mass_fraction", "speed_fraction", "srv02_efficiency_fraction"):
+            object.__setattr__(self, name, _fraction(name, getattr(self, name)))
+        # Each range's bounds: (lowest allowed, low bound included, highest allowed) and why.
+        bounds = {
+            "rolling_resistance": (0.0, True, math.inf, "a coefficient >= 0"),
+            "backlash_deg": (0.0, True, 10.0, "a gear play in [0, 10)° (ServoParams)"),
+            "deadband_us": (0.0, True, math.inf, "a dead band >= 0 µs"),
+            "droop_deg_per_m": (0.0, False, math.inf, "a droop > 0 °/m (a finite stiffness)"),
+            "srv02_damping": (0.0, True, math.inf, "a viscous damping >= 0 N·m·s/rad"),
+        }
+        for name, (lowest, closed, highest, what) in bounds.items():
+            value = _range(name, getattr(self, name))
+            low, high = value
+            if not ((low >= lowest if closed else low > lowest) and high < highest):
+                raise ValueError(
+                    f"Randomization.{name}={value!r}: every draw must be {what}; "
+                    f"allowed ranges lie in {'[' if closed else '('}{lowest:g}, {highest:g})"
+                )
+            object.__setattr__(self, name, value)
+        for name in ("sensors", "recalibrate_sensors"):
+            checks.flag(f"Randomization.{name}", getattr(self, name))
+
+    def check_servo(self, servo: ServoParams | SRV02Params) -> None:
+        """Refuse ranges that would draw a non-physical ``servo`` (a bench's nominal servo):
+        the SRV02's efficiency η_m · (1 + ``srv02_efficiency_fraction``) above 1."""
+        efficiency = getattr(servo, "motor_efficiency", None)
+        if efficiency is None:
+            return  # the GS-5515MG: every draw is within ServoParams' ranges already
+        highest = efficiency * (1.0 + self.srv02_efficiency_fraction)
+        if highest > 1.0:
+            raise ValueError(
+                f"Randomization.srv02_efficiency_fraction={self.srv02_efficiency_fraction!r} "
+                f"draws a motor efficiency up to {highest:.3f} > 1 from the nominal "
+                f"{efficiency:g}; allowed: at most {1.0 / efficiency - 1.0:.4f}"
+            )
+
+
+def _fraction(name: str, value: object) -> float:
+    """A ± fraction of a nominal value: in [0, 1), so that 1 ± it stays > 0."""
+    v = checks.finite(f"Randomization.{name}", value)
+    if not 0.0 <= v < 1.0:
+        raise ValueError(
+            f"Randomization.{name}={value!r} must be in [0, 1): a draw of 1 ± {v:g} times the "
+            "nominal value must stay > 0"
+        )
+    return v
+
+
+def _range(name: str, value: object) -> tuple[float, float]:
+    """``value`` as ``(low, high)``: two finite real numbers, low <= high."""
+    what = "a range (low, high) of two finite real numbers"
+    arr = checks.real_array(f"Randomization.{name}", value, what)
+    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"Randomization.{name}={value!r} must be {what}")
+    low, high = float(arr[0]), float(arr[1])
+    if low > high:
+        raise ValueError(f"Randomization.{name}={value!r}: low {low:g} > high {high:g}")
+    return low, high
 
 
 def draw_plant(

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ballbeam_env.checks import finite
+from ballbeam_env.checks import finite, mapping
 from ballbeam_env.params import bench_params
 
 __all__ = ["Reference", "REFERENCE_NAMES", "make_reference"]
@@ -190,7 +190,7 @@ def make_reference(
         Unknown name or keyword (the message lists the allowed ones), or a reference that
         leaves the sensed travel (|offset| + amplitude > 225 mm), or a non-positive period.
     """
-    kwargs = dict(reference_kwargs or {})
+    kwargs = mapping("reference_kwargs", reference_kwargs)
     if travel is None:
         travel = bench_params("ufpa").sensed_travel
     if isinstance(reference, Reference):

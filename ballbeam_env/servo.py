@@ -58,7 +58,9 @@ _UNLIMITED_TORQUE = 1e3  # N·m: "no stall torque"
 class ServoParams:
     """The GS-5515MG's numbers and which of its flaws are on.
 
-    Every flaw can be switched off on its own; :meth:`ideal` switches them all off.
+    Every flaw can be switched off on its own; :meth:`ideal` switches them all off. Checked
+    when built (``ValueError`` naming the field): the numbers finite, in their ranges, the
+    switches True or False.
     """
 
     # --- the pulse path (Côrte Real (2021) §2.3.1.1, Eq. 1, §3.2.1, firmware) ---------------------
@@ -129,6 +131,8 @@ class ServoParams:
                 "response_bandwidth",
             ),
             non_negative=("deadband_us", "backlash_deg", "rotor_inertia", "loop_damping"),
+            finite=("level_pulse_us", "pulse_max_us", "slew_accel_fraction"),
+            flags=("frame_hold", "pulse_resolution", "deadband", "slew", "backlash", "droop"),
         )
         if not 0.0 < self.slew_accel_fraction <= 1.0:
             raise ValueError(

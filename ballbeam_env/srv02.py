@@ -120,8 +120,7 @@ class SRV02Params:
                 raise ValueError(f"SRV02Params.{name}={value!r} must be None or finite")
         if self.kp is not None and self.kp <= 0:
             raise ValueError(f"SRV02Params.kp={self.kp!r} must be positive")
-        if not (isinstance(self.encoder_counts_per_rev, int) and self.encoder_counts_per_rev > 0):
-            raise ValueError("SRV02Params.encoder_counts_per_rev must be a positive integer")
+        checks.positive_int("SRV02Params.encoder_counts_per_rev", self.encoder_counts_per_rev)
 
     @classmethod
     def ideal(cls) -> SRV02Params:

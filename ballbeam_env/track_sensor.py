@@ -20,6 +20,7 @@ to :class:`ballbeam_env.srv02.SRV02Model`.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -65,7 +66,10 @@ class TrackSensorParams:
                 raise ValueError(f"TrackSensorParams.{name}={value!r} must be finite and >= 0")
         if not math.isfinite(self.offset_v):
             raise ValueError(f"TrackSensorParams.offset_v={self.offset_v!r} must be finite")
-        if not (isinstance(self.adc_bits, int) and 1 <= self.adc_bits <= 24):
+        bits = self.adc_bits
+        if not (
+            isinstance(bits, numbers.Integral) and not isinstance(bits, bool) and 1 <= bits <= 24
+        ):
             raise ValueError(f"TrackSensorParams.adc_bits={self.adc_bits!r}: allowed 1–24")
 
     @property

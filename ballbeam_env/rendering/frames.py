@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ballbeam_env.checks import positive_int
-from ballbeam_env.rendering.gl import RenderingUnavailableError, _gl_diagnosis
+from ballbeam_env.rendering.gl import RenderingUnavailableError, _gl_diagnosis, check_frame_size
 
 if TYPE_CHECKING:  # pragma: no cover - typing only; mujoco is imported lazily (see the package)
     import mujoco
@@ -52,7 +52,7 @@ class FrameRenderer:
     ------
     ValueError
         Unknown camera (the message lists the model's cameras), or a size that is not a positive
-        integer within ``offwidth`` × ``offheight``.
+        integer within ``offwidth`` × ``offheight`` and the GL's largest buffer.
     RenderingUnavailableError
         No OpenGL context could be created (no OSMesa, or MuJoCo bound another backend); the
         message says what to set and install.
@@ -88,6 +88,7 @@ class FrameRenderer:
                     f'<visual><global {attr}="{value}"/></visual>, or on the compiled model '
                     f"before creating the renderer: model.vis.global_.{attr} = {value}"
                 )
+        check_frame_size(self._width, self._height)  # the GL's own limit
         cameras = [model.camera(i).name for i in range(model.ncam)]
         if not isinstance(camera, str) or camera not in cameras:
             raise ValueError(

@@ -6,11 +6,12 @@ MuJoCo binds its GL backend when ``mujoco`` is first imported, from ``MUJOCO_GL`
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 import warnings
 
-__all__ = ["RenderingUnavailableError", "configure_gl"]
+__all__ = ["RenderingUnavailableError", "check_frame_size", "configure_gl", "max_frame_size"]
 
 _INSTALL_HINT = (
     "Headless rendering needs OSMesa (software OpenGL): `apt-get install -y libosmesa6` and "
@@ -112,3 +113,56 @@ def _gl_diagnosis(exc: BaseException) -> str:
         f"{exc}). Environment: {env}; MuJoCo's bound backend: {bound!r}.{mismatch} "
         f"{_INSTALL_HINT}"
     )
+
+
+# --- the largest frame -------------------------------------------------------------------
+
+
+@functools.cache
+def max_frame_size() -> int | None:
+    """The largest offscreen buffer side, px, this process's GL backend can allocate.
+
+    ``GL_MAX_RENDERBUFFER_SIZE`` (bounded by ``GL_MAX_VIEWPORT_DIMS``) of a 1 × 1 context of
+    MuJoCo's bound backend, queried once (about 15 ms with OSMesa, which allows 16384). None
+    when no context can be made: rendering then explains why, when it is first tried.
+    """
+    try:
+        import mujoco
+        from OpenGL import GL
+
+        context = mujoco.GLContext(1, 1)
+        try:
+            context.make_current()
+            buffer = int(GL.glGetIntegerv(GL.GL_MAX_RENDERBUFFER_SIZE))
+            viewport = min(int(v) for v in GL.glGetIntegerv(GL.GL_MAX_VIEWPORT_DIMS))
+        finally:
+            context.free()
+    except Exception:  # no GL here: the first render explains it (_gl_diagnosis)
+        return None
+    return min(buffer, viewport) if buffer > 0 and viewport > 0 else None
+
+
+def check_frame_size(width: int, height: int) -> None:
+    """Refuse a frame larger than the GL's largest offscreen buffer (:func:`max_frame_size`).
+
+    MuJoCo allocates the model's offscreen buffer, ``<visual><global offwidth offheight>``, at
+    the first render; past the GL's limit it fails there ("Offscreen framebuffer is not
+    complete"). This check moves that failure to where the size is given.
+
+    Raises
+    ------
+    ValueError
+        Naming ``width`` or ``height``, the allowed range and the backend.
+    """
+    limit = max_frame_size()
+    if limit is None:
+        return
+    for name, value, attr in (("width", width, "offwidth"), ("height", height, "offheight")):
+        if value > limit:
+            backend = _bound_backend() or os.environ.get("MUJOCO_GL") or "default"
+            raise ValueError(
+                f"{name}={value} exceeds the offscreen buffer MuJoCo can allocate: the model's "
+                f"<visual><global {attr}> is grown to the frame size, and the {backend} GL "
+                f"backend allows at most {limit} px (GL_MAX_RENDERBUFFER_SIZE); allowed "
+                f"{name}: 1..{limit} (a larger frame needs another backend, e.g. MUJOCO_GL=egl)"
+            )

@@ -109,11 +109,30 @@ def _make_lqr(env: Any, **kwargs: Any) -> Controller:
     return _make(env, "lqr", **kwargs)
 
 
+def _ufpa_only(name: str, env: Any) -> None:
+    """Refuse a retuning of the UFPA bench's LQR on another bench, naming what serves it."""
+    preset = env.unwrapped.physics.params.name
+    if preset not in SUPPORTED_PRESETS:
+        spec = getattr(env.unwrapped, "spec", None)
+        this = f"{spec.id}, preset={preset!r}" if spec is not None else f"preset={preset!r}"
+        served = (
+            "'place' and 'lqr' (Nascimento (2021)'s designs) serve it"
+            if preset in PRESET_FACTORIES or preset in PRESET_MODULES
+            else "no state feedback serves it"
+        )
+        raise ValueError(
+            f"controller={name!r} is the LQR retuned for the UFPA bench (BallBeam-v0, "
+            f"preset='ufpa'), not for this env ({this}): {served}"
+        )
+
+
 @register_controller("lqr_bench")
 def _make_lqr_bench(env: Any, **kwargs: Any) -> Controller:
+    _ufpa_only("lqr_bench", env)
     return _make(env, "lqr", **{"tuning": "bench", **kwargs})
 
 
 @register_controller("lqr_fast")
 def _make_lqr_fast(env: Any, **kwargs: Any) -> Controller:
+    _ufpa_only("lqr_fast", env)
     return _make(env, "lqr", **{"tuning": "fast", **kwargs})
