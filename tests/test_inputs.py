@@ -361,3 +361,16 @@ def test_ufpa_retunings_on_the_bb01_name_the_bench_and_what_serves_it(name: str)
     for served in ("place", "lqr"):  # what the message offers works
         make_controller(served, env)
     env.close()
+
+
+def test_frame_renderer_refuses_a_frame_past_the_gls_buffer_before_making_a_context() -> None:
+    import copy
+
+    from ballbeam_env.physics import BallBeamPhysics
+    from ballbeam_env.rendering import FrameRenderer
+
+    limit = max_frame_size()
+    model = copy.deepcopy(BallBeamPhysics().model)
+    model.vis.global_.offwidth = limit + 1  # the model's buffer alone would allow it
+    with pytest.raises(ValueError, match=rf"^width={limit + 1} exceeds .*1\.\.{limit}"):
+        FrameRenderer(model, width=limit + 1, height=8)
