@@ -64,6 +64,11 @@ class TrackSensorParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"TrackSensorParams.{name}={value!r} must be finite and >= 0")
+        if not self.gain_spread < 1.0:  # every drawn gain, gain (1 ± spread), stays > 0
+            raise ValueError(
+                f"TrackSensorParams.gain_spread={self.gain_spread!r} must be < 1 (a drawn gain "
+                "gain · (1 ± gain_spread) must stay > 0)"
+            )
         if not math.isfinite(self.offset_v):
             raise ValueError(f"TrackSensorParams.offset_v={self.offset_v!r} must be finite")
         bits = self.adc_bits

@@ -374,3 +374,11 @@ def test_frame_renderer_refuses_a_frame_past_the_gls_buffer_before_making_a_cont
     model.vis.global_.offwidth = limit + 1  # the model's buffer alone would allow it
     with pytest.raises(ValueError, match=rf"^width={limit + 1} exceeds .*1\.\.{limit}"):
         FrameRenderer(model, width=limit + 1, height=8)
+
+
+def test_the_tracks_gain_spread_keeps_every_drawn_gain_positive() -> None:
+    with pytest.raises(ValueError, match=r"^TrackSensorParams\.gain_spread=1\.0 must be < 1"):
+        TrackSensorParams(gain_spread=1.0)
+    wide = TrackSensorParams(gain_spread=0.999)
+    gains = [wide.randomized(np.random.default_rng(seed)).gain for seed in range(200)]
+    assert min(gains) > 0.0 and max(gains) < 2.0 * wide.gain
