@@ -13,6 +13,8 @@ import types
 import gymnasium as gym
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import ballbeam_env  # noqa: F401 - registers the ids
 from ballbeam_env import Randomization
@@ -171,6 +173,34 @@ def test_actions_other_than_real_numbers_are_refused_before_anything_moves(bad: 
     np.testing.assert_array_equal(env.unwrapped.data.qpos, qpos)
     assert env.unwrapped.data.time == t
     env.step(np.array([0.0]))  # still usable
+    env.close()
+
+
+_NOT_REAL = st.one_of(
+    st.text(max_size=6),
+    st.binary(max_size=4),
+    st.complex_numbers(allow_nan=False),
+    st.booleans(),
+    st.none(),
+    st.lists(st.text(max_size=3), min_size=1, max_size=1),
+    st.lists(st.booleans(), min_size=1, max_size=1),
+    st.dictionaries(st.text(max_size=2), st.floats(), max_size=2),
+)
+
+
+def test_no_action_that_is_not_a_real_number_gets_through() -> None:
+    env = BallBeamEnv()
+    env.reset(seed=0)
+    t = env.data.time
+
+    @settings(max_examples=60, deadline=None)
+    @given(bad=_NOT_REAL)
+    def refused(bad: object) -> None:
+        with pytest.raises(ValueError, match=r"^action="):
+            env.step(bad)
+        assert env.data.time == t  # nothing moved
+
+    refused()
     env.close()
 
 
