@@ -20,6 +20,14 @@
   <option timestep="0.002" gravity="0 0 -9.8" integrator="implicitfast" cone="pyramidal"
           impratio="10" noslip_iterations="0"/>
 
+  <!-- The GS-5515MG's state lives in each MjData's userdata (ballbeam_env.servo_kernel, N_STATE
+       fields) and its parameters in the numeric "ballbeam_servo" (N_PARAMS), zero (off) until a
+       ServoModel attaches: so every copy of the data carries its servo. -->
+  <size nuserdata="32"/>
+  <custom>
+    <numeric name="ballbeam_servo" size="18"/>
+  </custom>
+
   <default>
     <default class="ballbeam">
       <geom contype="0" conaffinity="0" group="2"/>

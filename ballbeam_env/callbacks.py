@@ -1,17 +1,27 @@
-"""MuJoCo's process-global control callback, shared safely between several models in one process.
+"""MuJoCo's process-global control callback, shared with every other MuJoCo user in the process.
 
 MuJoCo has one slot per callback kind (``mjcb_control``, ``mjcb_passive``, ...) for the whole
-process, and several simulations may live in one process (an evaluation env beside a training
-env, a ``SyncVectorEnv``). So the installed control callback is a dispatcher: each call finds
-the servo registered for the stepped ``MjData`` (by the address of its C struct) and runs that
-servo's step; data without a servo is left untouched.
+process, and the bench lives beside other MuJoCo code: an evaluation env next to a training env,
+Gymnasium's own MuJoCo envs, a user's models and callbacks. The rules of sharing:
 
-The dispatcher is native code (a numba ``cfunc``): the bindings install a ctypes function
-pointer into ``mjcb_control`` directly, so ``mj_step`` never re-enters Python. Each registered
-``MjData`` owns one row of a fixed-size registry: its addresses (the struct, its ``time``
-field, the servo actuator's ``ctrl`` entry) and the servo's state
-(:mod:`ballbeam_env.servo_kernel` gives the layout). The registry's arrays never move, so the
-callback holds their addresses as constants.
+* The servo lives in MuJoCo's structs, not here: its parameters in the model (the custom
+  numeric ``ballbeam_servo``), its state in the ``MjData`` (``userdata``;
+  :mod:`ballbeam_env.servo_kernel` gives both layouts). So every copy of a bench's data
+  (``copy.copy``, pickle, ``mj_copyData``, the threads of ``mujoco.rollout``) carries a working
+  servo, and there is no registry and no limit on the number of benches.
+* The installed callback is a dispatcher (native code, a numba ``cfunc``; ``mj_step`` never
+  re-enters Python). It recognises a bench's data by its model (``nuserdata`` equal to the
+  servo's state size and the servo's magic number first in ``numeric_data``, read at struct
+  offsets found at import of the dispatcher, see :func:`_offsets`) and steps its servo. For any
+  other data it calls the callback that was in the slot before it: a native one (a ctypes
+  function pointer) from native code; a Python one through a Python-level dispatcher, which
+  costs the Python call (about 1.5 µs per physics step of a bench, measured in
+  tests/test_callback_sharing.py) and is used only while such a callback is chained.
+* While any servo is alive the dispatcher stays in the slot; when the last one is closed, the
+  callback that was there before it is put back.
+* If user code replaces or clears the callback while servos are alive, the next ``env.step``
+  notices (:func:`check_installed`), puts the dispatcher back chaining to the user's new
+  callback, and warns once with a :class:`RuntimeWarning`.
 
 :func:`callbacks_suspended` uninstalls every callback for a block: the figure of raw physics in
 ``ballbeam perf`` uses it, and so does every model compile (a *Python* callback installed while a
@@ -23,24 +33,25 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import math
 import struct
 import threading
-from collections.abc import Iterator
+import warnings
+from collections.abc import Callable, Iterator
 
 import mujoco
 import numpy as np
-from numba import cfunc, types
+from llvmlite import ir
+from numba import carray, cfunc, njit, types
 from numba.extending import intrinsic
 
-from ballbeam_env import servo_kernel
+from ballbeam_env import servo_kernel as k
 
 __all__ = [
-    "CAPACITY",
+    "attach",
     "callbacks_suspended",
-    "register_control",
-    "unregister_control",
+    "check_installed",
     "control_handlers",
+    "detach",
 ]
 
 _KINDS = (
@@ -55,16 +66,22 @@ _KINDS = (
 )
 _lock = threading.RLock()
 
-CAPACITY = 1024
-"""Simulations with a servo that can live in one process at once (a row each, 240 B)."""
+_CHAIN = np.zeros(1, dtype=np.int64)
+"""Address of the native callback the dispatcher calls for other data (0: none)."""
 
-# Registry. _ADDRESSES[i] = (MjData struct, its time field, the ctrl entry), 0 = free row;
-# _STATE[i] = that servo's state row. _USED[0] = rows in use from the top (the scan's end).
-_DATA, _TIME, _CTRL = 0, 1, 2
-_ADDRESSES = np.zeros((CAPACITY, 3), dtype=np.int64)
-_STATE = np.zeros((CAPACITY, servo_kernel.N_FIELDS), dtype=np.float64)
-_USED = np.zeros(1, dtype=np.int64)
-_rows: dict[int, int] = {}  # MjData address -> row
+
+class _Slot:
+    """What ballbeam did to ``mjcb_control``: the servos alive, what it installed, what was
+    there before it."""
+
+    live = 0
+    installed: object | None = None
+    previous: object | None = None
+    warned = False
+
+
+_slot = _Slot()
+_reentry = threading.local()
 
 
 # --- raw memory from numba ------------------------------------------------------------------
@@ -98,60 +115,211 @@ def _address_of(typingctx, pointer):  # noqa: ANN001, ANN202
     return sig, codegen
 
 
-def _build_dispatcher() -> object:
-    """Compile the native ``mjcb_control`` (about 0.6 s, once per process)."""
-    from numba import carray
+@intrinsic
+def _call_native(typingctx, address, model, data):  # noqa: ANN001, ANN202
+    """Call the C function ``void f(const mjModel*, mjData*)`` at ``address``."""
+    sig = types.void(types.int64, types.voidptr, types.voidptr)
 
-    addresses_at = _ADDRESSES.ctypes.data
-    state_at = _STATE.ctypes.data
-    used_at = _USED.ctypes.data
-    n_fields = servo_kernel.N_FIELDS
-    control = servo_kernel.control
-    ctrl_field = servo_kernel.CTRL
+    def codegen(context, builder, signature, args):  # noqa: ANN001, ANN202
+        byte_pointer = ir.IntType(8).as_pointer()
+        function = ir.FunctionType(ir.VoidType(), [byte_pointer, byte_pointer])
+        target = builder.inttoptr(args[0], function.as_pointer())
+        builder.call(target, [args[1], args[2]])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+# --- where the fields are ---------------------------------------------------------------------
+_SCRATCH = """<mujoco>
+  <size nuserdata="{nuserdata}"/>
+  <custom><numeric name="n" size="{nnumeric}"/></custom>
+  <worldbody><body><joint name="j"/><geom size="0.1"/></body></worldbody>
+  <actuator><motor joint="j"/></actuator>
+</mujoco>"""
+
+
+def _scan(addresses: tuple[int, int], patterns: tuple[bytes, bytes], run: bool) -> int:
+    """Offset of the 8-byte word that holds ``patterns[i]`` in the struct at ``addresses[i]``
+    for both i. With ``run``, the last of consecutive matching words: a pointer field, where
+    the size-0 arrays allocated just before it (fields just before it in the struct) share its
+    address."""
+    # Small chunks, so the scan reads at most 1 kB past the field (the structs go on for
+    # several kB of array pointers; mjData.time is ~160 kB in, in MuJoCo 3–4).
+    chunk = 1024
+    for start in range(0, 1 << 22, chunk):
+        found = [ctypes.string_at(a + start, chunk + 8 * 64) for a in addresses]
+        for offset in range(0, chunk, 8):
+
+            def hit(o: int) -> bool:
+                return all(f[o : o + 8] == p for f, p in zip(found, patterns, strict=True))
+
+            if hit(offset):
+                while run and offset + 8 < len(found[0]) - 8 and hit(offset + 8):
+                    offset += 8
+                return start + offset
+    raise RuntimeError("cannot locate the fields the servo's callback reads in this MuJoCo build")
+
+
+def _offsets() -> dict[str, int]:
+    """Byte offsets, in the installed MuJoCo's structs, of mjData's ``time``, ``userdata`` and
+    ``ctrl`` and mjModel's ``nuserdata``, ``nnumericdata`` and ``numeric_data``: found in two
+    scratch models with different sizes and two sentinel times (no assumption on the
+    layout; ``nuserdata`` and ``nnumericdata`` are ``mjtSize``, 8 bytes, in MuJoCo 3–4)."""
+    sizes = ((12345, 777), (23456, 888))
+    with callbacks_suspended():
+        models = [
+            mujoco.MjModel.from_xml_string(_SCRATCH.format(nuserdata=u, nnumeric=n))
+            for u, n in sizes
+        ]
+    datas = [mujoco.MjData(m) for m in models]
+    model_at = (models[0]._address, models[1]._address)
+    data_at = (datas[0]._address, datas[1]._address)
+
+    def words(values: list[int], fmt: str = "q") -> tuple[bytes, bytes]:
+        return struct.pack(fmt, values[0]), struct.pack(fmt, values[1])
+
+    for d, t in zip(datas, (1234.5678901234, -9876.54321), strict=True):
+        d.time = t
+    return {
+        "time": _scan(data_at, words([1234.5678901234, -9876.54321], "d"), run=False),
+        "userdata": _scan(data_at, words([d.userdata.ctypes.data for d in datas]), run=True),
+        "ctrl": _scan(data_at, words([d.ctrl.ctypes.data for d in datas]), run=True),
+        "nuserdata": _scan(model_at, words([u for u, _ in sizes]), run=False),
+        "nnumericdata": _scan(model_at, words([n for _, n in sizes]), run=False),
+        "numeric_data": _scan(
+            model_at, words([m.numeric_data.ctypes.data for m in models]), run=True
+        ),
+    }
+
+
+# --- the dispatcher -----------------------------------------------------------------------------
+def _build() -> tuple[Callable[[int, int], int], object]:
+    """Compile the native ``mjcb_control`` (about 1 s, once per process)."""
+    where = _offsets()
+    time_at, userdata_at, ctrl_at = where["time"], where["userdata"], where["ctrl"]
+    nuserdata_at, nnumeric_at = where["nuserdata"], where["nnumericdata"]
+    numeric_at = where["numeric_data"]
+    n_state, n_params, magic = k.N_STATE, k.N_PARAMS, k.SERVO_MAGIC
+    chain_at = _CHAIN.ctypes.data
+    step = k.step
+
+    @njit
+    def handle(model: int, data: int) -> bool:
+        # A bench's data: its model has the servo's state size and the servo is on.
+        if _as_i64_pointer(model + nuserdata_at)[0] != n_state:
+            return False
+        if _as_i64_pointer(model + nnumeric_at)[0] < n_params:
+            return False
+        p = carray(_as_f64_pointer(_as_i64_pointer(model + numeric_at)[0]), (n_params,))
+        if p[k.MAGIC] != magic:
+            return False
+        s = carray(_as_f64_pointer(_as_i64_pointer(data + userdata_at)[0]), (n_state,))
+        if step(p, s, _as_f64_pointer(data + time_at)[0]):
+            ctrl = _as_f64_pointer(_as_i64_pointer(data + ctrl_at)[0])
+            ctrl[int(p[k.ACTUATOR])] = s[k.CTRL]
+        return True
 
     @cfunc(types.void(types.voidptr, types.voidptr))
     def dispatch(model, data):  # noqa: ANN001, ANN202 (a C signature)
-        key = _address_of(data)
-        used = _as_i64_pointer(used_at)[0]
-        addresses = carray(_as_i64_pointer(addresses_at), (CAPACITY, 3))
-        for i in range(used):
-            if addresses[i, 0] == key:
-                row = carray(_as_f64_pointer(state_at + i * n_fields * 8), (n_fields,))
-                now = _as_f64_pointer(addresses[i, 1])[0]
-                if control(row, now):
-                    ctrl = _as_f64_pointer(addresses[i, 2])
-                    ctrl[0] = row[ctrl_field]
-                return
+        if not handle(_address_of(model), _address_of(data)):
+            previous = _as_i64_pointer(chain_at)[0]
+            if previous != 0:
+                _call_native(previous, model, data)
 
-    return dispatch
+    @cfunc(types.int64(types.int64, types.int64))
+    def handled(model, data):  # noqa: ANN001, ANN202
+        return 1 if handle(model, data) else 0
+
+    return handled.ctypes, dispatch.ctypes  # type: ignore[attr-defined]
 
 
-_dispatcher: object | None = None
+_compiled: tuple[Callable[[int, int], int], object] | None = None
 
 
-def _time_offset() -> int:
-    """Byte offset of ``time`` in the C struct mjData (of the installed MuJoCo): found by
-    writing two sentinel times into a scratch MjData and finding the word that follows both."""
-    with callbacks_suspended():
-        model = mujoco.MjModel.from_xml_string("<mujoco/>")
-    data = mujoco.MjData(model)
-    sentinels = (1234.5678901234, -9876.54321)
-    patterns = [struct.pack("d", s) for s in sentinels]
-    # Small chunks, so the scan reads at most 1 kB past the field (the struct goes on for
-    # several kB of array pointers after it).
-    chunk = 1024
-    for start in range(0, 1 << 22, chunk):  # the field is ~160 kB in, in MuJoCo 3–4
-        found = []
-        for value in sentinels:
-            data.time = value
-            found.append(ctypes.string_at(data._address + start, chunk))
-        for offset in range(0, chunk, 8):
-            if all(f[offset : offset + 8] == p for f, p in zip(found, patterns, strict=True)):
-                return start + offset
-    raise RuntimeError("cannot locate mjData.time in this MuJoCo build")
+def _python_dispatch(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """The dispatcher while a Python callback is chained: the compiled servo step for a bench's
+    data, the user's callback for any other (not again if that callback calls this one)."""
+    assert _compiled is not None
+    if _compiled[0](model._address, data._address):
+        return
+    previous = _slot.previous
+    if previous is None or getattr(_reentry, "active", False):
+        return
+    _reentry.active = True
+    try:
+        previous(model, data)  # type: ignore[operator]
+    finally:
+        _reentry.active = False
 
 
-_TIME_OFFSET: int | None = None
+def _is_native(callback: object) -> bool:
+    return isinstance(callback, ctypes._CFuncPtr)  # noqa: SLF001 (ctypes' function pointers)
+
+
+def _install_over(previous: object | None) -> None:
+    """Put the dispatcher in the slot, chaining to ``previous``."""
+    assert _compiled is not None
+    _slot.previous = previous
+    if previous is None or _is_native(previous):
+        _CHAIN[0] = 0 if previous is None else ctypes.cast(previous, ctypes.c_void_p).value or 0
+        _slot.installed = _compiled[1]
+    else:
+        _CHAIN[0] = 0
+        _slot.installed = _python_dispatch
+    mujoco.set_mjcb_control(_slot.installed)
+
+
+def attach() -> None:
+    """A servo comes alive: install the dispatcher (chaining to the callback in the slot)."""
+    global _compiled
+    with _lock:
+        if _compiled is None:
+            _compiled = _build()
+        _slot.live += 1
+        if mujoco.get_mjcb_control() is not _slot.installed or _slot.installed is None:
+            _install_over(mujoco.get_mjcb_control())
+
+
+def detach() -> None:
+    """A servo is closed: when it was the last, put the previous callback back in the slot."""
+    with _lock:
+        if _slot.live <= 0:
+            return
+        _slot.live -= 1
+        if _slot.live:
+            return
+        if mujoco.get_mjcb_control() is _slot.installed:
+            mujoco.set_mjcb_control(_slot.previous)
+        _slot.installed = _slot.previous = None
+        _CHAIN[0] = 0
+
+
+def check_installed() -> None:
+    """Cheap, for every env step: if user code replaced or cleared the callback while servos
+    are alive, put the dispatcher back, chaining to the user's callback, and warn once."""
+    if _slot.live and mujoco.get_mjcb_control() is not _slot.installed:
+        _reclaim()
+
+
+def _reclaim() -> None:
+    with _lock:
+        current = mujoco.get_mjcb_control()
+        if not _slot.live or current is _slot.installed:
+            return
+        _install_over(current)
+        if _slot.warned:
+            return
+        _slot.warned = True
+    warnings.warn(
+        "MuJoCo's control callback was replaced or cleared (mujoco.set_mjcb_control) while "
+        "ballbeam servos were alive: ballbeam put its dispatcher back, which calls "
+        f"{current!r} for every other MjData. Install your callback before making envs, or "
+        "leave the slot to ballbeam while they live (docs/env.md, 'Sharing the process with "
+        "other MuJoCo code').",
+        RuntimeWarning,
+        stacklevel=3,
+    )
 
 
 @contextlib.contextmanager
@@ -173,76 +341,6 @@ def callbacks_suspended() -> Iterator[None]:
                     getattr(mujoco, f"set_mjcb_{kind}")(callback)
 
 
-def register_control(data: mujoco.MjData, actuator: int) -> np.ndarray:
-    """Give ``data`` a servo row and install the native dispatcher.
-
-    Parameters
-    ----------
-    data : mujoco.MjData
-        Must stay alive until :func:`unregister_control` (its struct address is the key).
-    actuator : int
-        Index of the actuator whose ``ctrl`` the servo writes.
-
-    Returns
-    -------
-    numpy.ndarray, shape (servo_kernel.N_FIELDS,)
-        A view of the row, zeroed; the caller fills in parameters and state.
-
-    Raises
-    ------
-    RuntimeError
-        When CAPACITY simulations with a servo are alive at once.
-    """
-    global _dispatcher, _TIME_OFFSET
-    if not 0 <= actuator < data.ctrl.size:
-        raise ValueError(f"actuator={actuator} must be in 0..{data.ctrl.size - 1}")
-    with _lock:
-        if _dispatcher is None:
-            _TIME_OFFSET = _time_offset()
-            _dispatcher = _build_dispatcher()
-        key = data._address
-        row = _rows.get(key)
-        if row is None:
-            free = np.flatnonzero(_ADDRESSES[:, _DATA] == 0)
-            if free.size == 0:
-                raise RuntimeError(
-                    f"more than CAPACITY={CAPACITY} simulations with a servo alive at once; "
-                    "close some (env.close(), servo.close())"
-                )
-            row = int(free[0])
-            _rows[key] = row
-        _STATE[row] = 0.0
-        _STATE[row, servo_kernel.NEXT_EVENT] = math.inf  # inert until the caller's reset
-        # Time and ctrl first, the key last: the dispatcher matches complete rows only.
-        _ADDRESSES[row, _TIME] = key + _TIME_OFFSET
-        _ADDRESSES[row, _CTRL] = data.ctrl.ctypes.data + 8 * actuator
-        _ADDRESSES[row, _DATA] = key
-        _USED[0] = max(int(_USED[0]), row + 1)
-        ctypes_callback = _dispatcher.ctypes  # type: ignore[attr-defined]
-        if mujoco.get_mjcb_control() is not ctypes_callback:
-            mujoco.set_mjcb_control(ctypes_callback)
-        return _STATE[row]
-
-
-def unregister_control(data: mujoco.MjData) -> None:
-    """Free the row of ``data``; uninstall the dispatcher when none is left.
-
-    Until this runs, ``data`` must stay alive: a freed struct's address could be reused by a
-    new MjData, which would inherit the stale row (the servo's finaliser holds the data).
-    """
-    with _lock:
-        row = _rows.pop(data._address, None)
-        if row is not None:
-            _ADDRESSES[row] = 0
-            used = int(_USED[0])
-            while used and _ADDRESSES[used - 1, _DATA] == 0:
-                used -= 1
-            _USED[0] = used
-        if not _rows and _dispatcher is not None:
-            if mujoco.get_mjcb_control() is _dispatcher.ctypes:  # type: ignore[attr-defined]
-                mujoco.set_mjcb_control(None)
-
-
 def control_handlers() -> int:
-    """Number of ``MjData`` with a registered servo (for tests and diagnostics)."""
-    return len(_rows)
+    """Number of servos alive (made and not closed; for tests and diagnostics)."""
+    return _slot.live

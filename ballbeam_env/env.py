@@ -20,6 +20,7 @@ import numpy as np
 from gymnasium import spaces, utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
+from ballbeam_env.callbacks import check_installed
 from ballbeam_env.checks import choice, positive_int
 from ballbeam_env.params import bench_params
 from ballbeam_env.physics import BallBeamPhysics, asset_path
@@ -428,6 +429,7 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
         return info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        check_installed()  # user code may have replaced MuJoCo's control callback: put it back
         a = np.asarray(action, dtype=np.float64)
         if a.shape not in ((1,), ()):
             raise ValueError(f"action has shape {a.shape}; expected (1,) (or a scalar)")
@@ -636,6 +638,11 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
             raise ValueError("inject_sensor_fault needs sensor='sharp' (the ideal sensor has none)")
         index = 0 if sensor == "left" else 1
         self.sensors.set_fault(index, kind, since_s=self.physics.time, distance_mm=distance_mm)
+
+    def close(self) -> None:
+        """Close the renderer and switch the servo off (see ``ServoModel.close``)."""
+        self.servo.close()
+        super().close()
 
     # --- rendering -----------------------------------------------------------------------------
     def render(self) -> np.ndarray | None:

@@ -89,10 +89,7 @@ class BallBeamPhysics:
         """The attached :class:`ballbeam_env.servo.ServoModel`, if any (it sets this)."""
         self.model = load_model(self.params)
         self.data = mujoco.MjData(self.model)
-        # Views into MjData's buffers (stable for its lifetime); the properties cost a call.
-        self._qpos, self._qvel = self.data.qpos, self.data.qvel
-        self._xfrc = self.data.xfrc_applied
-        self._warning_counts = self.data.warning.number  # a view: read by has_warnings()
+        self._bind_views()
         m = self.model
         hinge = m.joint("beam_hinge").id
         self._beam_qpos = m.jnt_qposadr[hinge]
@@ -129,6 +126,32 @@ class BallBeamPhysics:
         # The hinge axis in world coordinates (fixed: the beam's parent is static).
         self._pivot = tuple(float(v) for v in self.data.xanchor[hinge])
         self._dy = jy - self._pivot[1]
+
+    def _bind_views(self) -> None:
+        # Views into MjData's buffers (stable for its lifetime); the properties cost a call.
+        self._qpos, self._qvel = self.data.qpos, self.data.qvel
+        self._xfrc = self.data.xfrc_applied
+        self._warning_counts = self.data.warning.number  # a view: read by has_warnings()
+
+    # --- copies ------------------------------------------------------------------------------
+    _VIEWS = ("_qpos", "_qvel", "_xfrc", "_warning_counts")
+
+    def __getstate__(self) -> dict:
+        """A copy (``copy.deepcopy``, pickle) is a bench of its own: its model and data are
+        copies (the data's userdata carries the servo's state, the model its parameters), its
+        servo a :class:`~ballbeam_env.servo.ServoModel` of its own."""
+        state = {key: value for key, value in self.__dict__.items() if key not in self._VIEWS}
+        state.pop("model")  # the data's copy brings its own model: one model for both
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.model = self.data.model
+        self._bind_views()
+        servo = self.servo
+        if servo is not None and hasattr(servo, "physics") and hasattr(servo, "_bind"):
+            if getattr(servo, "_state", None) is None:  # restored before this physics
+                servo._bind()
 
     # --- state -------------------------------------------------------------------------------
     def reset(self) -> None:

@@ -11,10 +11,11 @@ Command path, at physics rate::
 Where each flaw lives:
 
 * frame hold, pulse resolution, range, deadband and the set-point's slewing run in MuJoCo's
-  control callback: native code (:mod:`ballbeam_env.servo_kernel`, dispatched to this
-  ``MjData`` by :mod:`ballbeam_env.callbacks`) stepping this servo's state row at every physics
-  step; outside frame boundaries it does one comparison, plus the set-point's step while it
-  moves;
+  control callback: native code (:mod:`ballbeam_env.servo_kernel`, dispatched by
+  :mod:`ballbeam_env.callbacks`) stepping the servo's state, which lives in the ``MjData``'s
+  ``userdata`` (its parameters in the model's numeric ``ballbeam_servo``), at every physics step
+  that advances time; outside frame boundaries it does one comparison, plus the set-point's
+  step while it moves;
 * the position loop is the model's ``servo`` actuator (a PD on the output shaft's absolute
   angle, the tendon ``horn``, clipped at the stall torque), so its stiffness gives the droop;
 * the slew limit: the set-point moves at most at the no-load speed (60°/0.28 s), speeding up
@@ -41,8 +42,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from ballbeam_env import checks, servo_kernel
-from ballbeam_env.callbacks import register_control, unregister_control
+from ballbeam_env import callbacks, checks, servo_kernel
 from ballbeam_env.physics import BallBeamPhysics
 
 __all__ = ["ServoParams", "ServoModel"]
@@ -217,14 +217,54 @@ class ServoModel:
         self._tendon = m.tendon("horn").id
         self._horn_body = m.body("horn").id
         self._play_joint = m.joint("gear_play").id
-        # The servo's whole state is this row of the callback registry: the native control
-        # callback steps it at every mj_step (servo_kernel gives the layout).
-        self._row = register_control(physics.data, self._actuator)
+        self._closed = False
+        self._finalizer: weakref.finalize | None = None
         physics.servo = self  # the physics keeps its servo alive
-        # Holds the MjData until the row is freed (see unregister_control).
-        self._finalizer = weakref.finalize(self, unregister_control, physics.data)
+        self._bind()
         self._apply_params()
         self.reset()
+
+    def _bind(self) -> None:
+        """Views of the servo's parameters (the model) and state (the data); the servo counts
+        as alive for the callback dispatcher until :meth:`close` or collection."""
+        m, d = self.physics.model, self.physics.data
+        k = servo_kernel
+        numeric = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, "ballbeam_servo")
+        if (
+            numeric < 0
+            or m.numeric_adr[numeric] != 0
+            or m.numeric_size[numeric] != k.N_PARAMS
+            or m.nuserdata != k.N_STATE
+        ):
+            raise ValueError(
+                "ServoModel: the bench's model must declare <size nuserdata=\"{}\"/> and, as its "
+                "first numeric, <numeric name=\"ballbeam_servo\" size=\"{}\"/> (the servo's "
+                "state and parameters, ballbeam_env.servo_kernel)".format(k.N_STATE, k.N_PARAMS)
+            )
+        self._params = m.numeric_data[: k.N_PARAMS]
+        self._state = d.userdata
+        if not self._closed and self._finalizer is None:
+            callbacks.attach()
+            # Switches this model's servo off and releases the dispatcher (close() or garbage
+            # collection); it holds the model, not the servo.
+            self._finalizer = weakref.finalize(self, _switch_off, m)
+
+    # --- copies -------------------------------------------------------------------------------
+    def __getstate__(self) -> dict:
+        """A copy (``copy.deepcopy``, pickle) is a servo of its own: the model and data come
+        with the physics (their numeric and userdata carry the parameters and state)."""
+        state = self.__dict__.copy()
+        for view in ("_params", "_state", "_finalizer"):
+            state.pop(view, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._finalizer = None
+        # In a copy of the physics, the physics may be restored after its servo: then the
+        # physics binds it (BallBeamPhysics.__setstate__).
+        if hasattr(self.physics, "data"):
+            self._bind()
 
     # --- set-up --------------------------------------------------------------------------------
     def _apply_params(self) -> None:
@@ -252,6 +292,7 @@ class ServoModel:
         m.body_inertia[self._horn_body] = max(p.rotor_inertia, 1e-9)
         backlash = math.radians(p.backlash_deg) if p.backlash else 0.0
         m.jnt_range[self._play_joint] = (-backlash, backlash) if p.backlash else (-1e-6, 1e-6)
+        self._write_params(stiffness, inertia, loop_damping)
         # Inertia changed: recompute the derived constants (constraint scaling uses them).
         # mj_setConst works on qpos0 in the data it is given: keep the caller's state.
         d = self.physics.data
@@ -263,11 +304,15 @@ class ServoModel:
         mujoco.mj_setState(m, d, saved, spec)
         mujoco.mj_forward(m, d)
         self._stiffness = stiffness
+
+    def _write_params(self, stiffness: float, inertia: float, loop_damping: float) -> None:
         # The numbers the callback's set-point slewing uses (servo_kernel): speed, the
         # acceleration the stall torque gives the loaded shaft (with a margin for the ball's
-        # torque), the velocity feed-forward gain, and the pulse path's.
-        row, k = self._row, servo_kernel
-        row[k.DT] = float(m.opt.timestep)
+        # torque), the velocity feed-forward gain, and the pulse path's. The magic number last:
+        # from then on the callback drives this model's data.
+        p, row, k = self.params, self._params, servo_kernel
+        row[k.ACTUATOR] = self._actuator
+        row[k.DT] = float(self.physics.model.opt.timestep)
         row[k.SPEED] = p.speed
         row[k.ACCEL] = p.slew_accel_fraction * p.stall_torque / inertia
         row[k.FEEDFORWARD] = loop_damping / stiffness
@@ -280,6 +325,12 @@ class ServoModel:
         row[k.PULSE_MAX_US] = p.pulse_max_us
         row[k.LEVEL_PULSE_US] = p.level_pulse_us
         row[k.US_PER_DEG] = p.us_per_deg
+        row[k.FRAME_HOLD] = float(p.frame_hold)
+        level = self._quantise(p.level_pulse_us)
+        row[k.LEVEL_US] = level
+        row[k.LEVEL_ANGLE] = p.pulse_to_angle(level)
+        if not self._closed:
+            row[k.MAGIC] = k.SERVO_MAGIC
 
     def set_params(self, params: ServoParams) -> None:
         """Swap in other servo numbers (domain randomisation); call :meth:`reset` after."""
@@ -300,7 +351,7 @@ class ServoModel:
             ``ball_x`` (droop m g x / k on the shaft, the gear play taken up on the ball's
             side), so that a ball placed there next does not start with a jolt.
         """
-        p, physics, row, k = self.params, self.physics, self._row, servo_kernel
+        p, physics, k = self.params, self.physics, servo_kernel
         if ball_x is not None:
             bench = physics.params
             horn = bench.ball.mass * bench.gravity * ball_x / self._stiffness
@@ -310,28 +361,18 @@ class ServoModel:
             physics.pose_beam(horn - play, play)
         physics.release_beam()
         physics.set_play_locked(not p.backlash)
-        level = self._quantise(p.level_pulse_us)
-        row[k.PENDING_US] = row[k.LATCHED_US] = row[k.SETPOINT_US] = level
-        row[k.PULSES] = row[k.OUT_OF_RANGE] = row[k.IGNORED_BY_DEADBAND] = 0.0
-        row[k.LAST_OUT_OF_RANGE_US] = math.nan
-        row[k.RAMP] = row[k.TARGET] = row[k.CTRL] = p.pulse_to_angle(level)
-        row[k.RATE] = 0.0
-        row[k.SLEWING] = 0.0
-        self.physics.data.ctrl[self._actuator] = row[k.RAMP]
-        # The next pulse is read at the first frame boundary at or after now, at its falling
-        # edge (the servo decodes the width once the pulse has ended).
-        frame = p.frame_s
-        row[k.APPLY_AT] = math.inf
-        if p.frame_hold:
-            row[k.NEXT_BOUNDARY] = math.ceil(physics.time / frame - 1e-9) * frame - 1e-9
-        else:
-            row[k.NEXT_BOUNDARY] = math.inf
-        row[k.NEXT_EVENT] = row[k.NEXT_BOUNDARY]
-        servo_kernel.write_target(row)
+        # What the callback does with a zeroed state (after mj_resetData): level, no step
+        # taken at this time yet.
+        k.reset(self._params, self._state, physics.time)
+        physics.data.ctrl[self._actuator] = self._state[k.RAMP]
 
     def close(self) -> None:
-        """Detach from the physics' callback dispatcher."""
-        self._finalizer()
+        """Switch the servo off at once (the callback leaves this model's data alone) and
+        release the dispatcher: when no servo is left, the callback that was installed before
+        the first one is back in MuJoCo's slot. A closed servo stays closed."""
+        self._closed = True
+        if self._finalizer is not None:
+            self._finalizer()
 
     # --- commands ------------------------------------------------------------------------------
     def command_angle(self, theta: float) -> None:
@@ -374,20 +415,25 @@ class ServoModel:
         return math.floor(us / p.tick_us) * p.tick_us if p.pulse_resolution else us
 
     def _command(self, pulse_us: float) -> None:
-        self.physics.release_beam()
-        self._row[servo_kernel.PENDING_US] = pulse_us
+        physics, state, k = self.physics, self._state, servo_kernel
+        physics.release_beam()
+        # An mj_forward at this time (a set_state, a read-out) has taken this time's step
+        # already, before the command: take it back, mj_step takes it again with the command.
+        if state[k.LAST_TIME] == physics.data.time and k.take_back(state, physics.data.time):
+            physics.data.ctrl[self._actuator] = state[k.CTRL]
+        state[k.PENDING_US] = pulse_us
         if not self.params.frame_hold:
-            servo_kernel.read_pulse(self._row, pulse_us)
+            k.read_pulse(self._params, state, pulse_us)
 
     @property
     def pending_pulse_us(self) -> float:
         """The pulse the servo will read at the next frame, µs."""
-        return float(self._row[servo_kernel.PENDING_US])
+        return float(self._state[servo_kernel.PENDING_US])
 
     @property
     def setpoint_us(self) -> float:
         """The pulse width the servo is holding (after the dead band), µs."""
-        return float(self._row[servo_kernel.SETPOINT_US])
+        return float(self._state[servo_kernel.SETPOINT_US])
 
     @property
     def setpoint_angle(self) -> float:
@@ -397,7 +443,7 @@ class ServoModel:
     @property
     def stats(self) -> ServoStats:
         """What the servo has seen since the last :meth:`reset` (a snapshot)."""
-        row, k = self._row, servo_kernel
+        row, k = self._state, servo_kernel
         last = float(row[k.LAST_OUT_OF_RANGE_US])
         return ServoStats(
             pulses=int(row[k.PULSES]),
@@ -405,3 +451,9 @@ class ServoModel:
             ignored_by_deadband=int(row[k.IGNORED_BY_DEADBAND]),
             last_out_of_range_us=None if math.isnan(last) else last,
         )
+
+
+def _switch_off(model: mujoco.MjModel) -> None:
+    """The servo of ``model`` is off: the callback leaves its data alone from now on."""
+    model.numeric_data[servo_kernel.MAGIC] = 0.0
+    callbacks.detach()
