@@ -21,11 +21,12 @@
           impratio="10" noslip_iterations="0"/>
 
   <!-- The GS-5515MG's state lives in each MjData's userdata (ballbeam_env.servo_kernel, N_STATE
-       fields) and its parameters in the numeric "ballbeam_servo" (N_PARAMS), zero (off) until a
-       ServoModel attaches: so every copy of the data carries its servo. -->
+       fields) and its parameters in the numeric "ballbeam_servo" (N_PARAMS), so that every copy
+       of the data carries its servo. Its first number is servo_kernel.BENCH_MAGIC (a bench, no
+       servo) until a ServoModel attaches and writes the parameters. -->
   <size nuserdata="32"/>
   <custom>
-    <numeric name="ballbeam_servo" size="18"/>
+    <numeric name="ballbeam_servo" size="18" data="703174620000"/>
   </custom>
 
   <default>

@@ -12,8 +12,9 @@ Gymnasium's own MuJoCo envs, a user's models and callbacks. The rules of sharing
 * The installed callback is a dispatcher (native code, a numba ``cfunc``; ``mj_step`` never
   re-enters Python). It recognises a bench's data by its model (``nuserdata`` equal to the
   servo's state size and the servo's magic number first in ``numeric_data``, read at struct
-  offsets found at import of the dispatcher, see :func:`_offsets`) and steps its servo. For any
-  other data it calls the callback that was in the slot before it: a native one (a ctypes
+  offsets found when the dispatcher is built, see :func:`_offsets`) and steps its servo; the
+  data of a bench without a servo (none attached, or closed) it leaves alone. For any other
+  data it calls the callback that was in the slot before it: a native one (a ctypes
   function pointer) from native code; a Python one through a Python-level dispatcher, which
   costs the Python call (about 1.5 µs per physics step of a bench, measured in
   tests/test_callback_sharing.py) and is used only while such a callback is chained.
@@ -200,7 +201,7 @@ def _build() -> tuple[Callable[[int, int], int], object]:
     time_at, userdata_at, ctrl_at = where["time"], where["userdata"], where["ctrl"]
     nuserdata_at, nnumeric_at = where["nuserdata"], where["nnumericdata"]
     numeric_at = where["numeric_data"]
-    n_state, n_params, magic = k.N_STATE, k.N_PARAMS, k.SERVO_MAGIC
+    n_state, n_params, magic, bench = k.N_STATE, k.N_PARAMS, k.SERVO_MAGIC, k.BENCH_MAGIC
     chain_at = _CHAIN.ctypes.data
     step = k.step
 
@@ -213,7 +214,7 @@ def _build() -> tuple[Callable[[int, int], int], object]:
             return False
         p = carray(_as_f64_pointer(_as_i64_pointer(model + numeric_at)[0]), (n_params,))
         if p[k.MAGIC] != magic:
-            return False
+            return p[k.MAGIC] == bench  # a bench without a servo: nobody's business
         s = carray(_as_f64_pointer(_as_i64_pointer(data + userdata_at)[0]), (n_state,))
         if step(p, s, _as_f64_pointer(data + time_at)[0]):
             ctrl = _as_f64_pointer(_as_i64_pointer(data + ctrl_at)[0])

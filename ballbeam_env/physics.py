@@ -122,7 +122,8 @@ class BallBeamPhysics:
         # The hinge in the beam's frame (origin: the middle of the beam, so x is measured from
         # there): the UFPA bench (0, 0, 0); the BB01 (−L/2, 0, 0).
         self._jx, jy, self._jz = (float(v) for v in m.jnt_pos[hinge])
-        self.reset()
+        with callbacks_suspended():  # a user's control callback has no business with it
+            self.reset()
         # The hinge axis in world coordinates (fixed: the beam's parent is static).
         self._pivot = tuple(float(v) for v in self.data.xanchor[hinge])
         self._dy = jy - self._pivot[1]

@@ -292,6 +292,10 @@ class ServoModel:
         m.body_inertia[self._horn_body] = max(p.rotor_inertia, 1e-9)
         backlash = math.radians(p.backlash_deg) if p.backlash else 0.0
         m.jnt_range[self._play_joint] = (-backlash, backlash) if p.backlash else (-1e-6, 1e-6)
+        # What mj_resetData gives (and mujoco.rollout, which resets each thread's data): the
+        # beam free, the play free with the backlash flaw on, as reset() sets them.
+        m.eq_active0[m.equality("hold_beam").id] = 0
+        m.eq_active0[m.equality("play_lock").id] = int(not p.backlash)
         self._write_params(stiffness, inertia, loop_damping)
         # Inertia changed: recompute the derived constants (constraint scaling uses them).
         # mj_setConst works on qpos0 in the data it is given: keep the caller's state.
@@ -455,5 +459,5 @@ class ServoModel:
 
 def _switch_off(model: mujoco.MjModel) -> None:
     """The servo of ``model`` is off: the callback leaves its data alone from now on."""
-    model.numeric_data[servo_kernel.MAGIC] = 0.0
+    model.numeric_data[servo_kernel.MAGIC] = servo_kernel.BENCH_MAGIC
     callbacks.detach()

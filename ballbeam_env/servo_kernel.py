@@ -24,6 +24,7 @@ from numba import njit
 __all__ = [
     "N_PARAMS",
     "N_STATE",
+    "BENCH_MAGIC",
     "SERVO_MAGIC",
     "control",
     "read_pulse",
@@ -35,7 +36,8 @@ __all__ = [
 
 # --- the parameters: the model's numeric "ballbeam_servo" (written by ServoModel._apply_params)
 MAGIC = 0
-"""SERVO_MAGIC while a servo drives this model; 0: none (the MJCF's value, and after close())."""
+"""SERVO_MAGIC while a servo drives this model; BENCH_MAGIC on a bench without one (the MJCF's
+value, and after close()): the callback leaves its data alone and passes it to no other."""
 ACTUATOR = 1
 """Index of the actuator whose ctrl the servo writes."""
 DT = 2
@@ -69,6 +71,8 @@ N_PARAMS = 18
 
 SERVO_MAGIC = 7.0317461e11
 """Marks a model whose servo is on (params[MAGIC]) and an initialised state (state[READY])."""
+BENCH_MAGIC = 7.0317462e11
+"""Marks a bench's model without a servo (params[MAGIC]; assets/ballbeam.xml)."""
 
 # --- the state: the MjData's userdata (the MJCF's <size nuserdata="N_STATE"/>) ---------------
 READY = 0

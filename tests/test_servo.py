@@ -288,13 +288,18 @@ def test_invalid_params_name_the_field(field: str, value: float) -> None:
 def test_the_native_callback_runs_exactly_the_servo_step_on_this_datas_clock() -> None:
     # The same bench twice, the same commands: one stepped by MuJoCo through the native
     # dispatcher, the other with callbacks suspended and the servo's step (servo_kernel.control,
-    # its Python form) called by hand before each mj_step, at that data's time. They must agree
-    # bit for bit: the dispatcher found the right row, read the right clock and wrote the
-    # right ctrl entry, at every physics step.
+    # its Python form) called by hand before each mj_step, at that data's time, on the
+    # parameters in the model's numeric and the state in the data's userdata. They must agree
+    # bit for bit: the dispatcher recognised the bench, found its parameters and state, read
+    # the right clock and wrote the right ctrl entry, at every physics step.
     native_physics, native = _bench(0.1)
     manual_physics, manual = _bench(0.1)
     model, data = manual_physics.model, manual_physics.data
-    row, actuator = manual._row, model.actuator("servo").id
+    actuator = model.actuator("servo").id
+    params = model.numeric("ballbeam_servo").data
+    state = data.userdata
+    assert params[servo_kernel.MAGIC] == servo_kernel.SERVO_MAGIC
+    assert state.size == servo_kernel.N_STATE
     step = servo_kernel.control.py_func
     for i in range(400):
         if i % 25 == 0:
@@ -303,8 +308,8 @@ def test_the_native_callback_runs_exactly_the_servo_step_on_this_datas_clock() -
             manual.command_angle(angle)
         native_physics.step()
         with callbacks.callbacks_suspended():
-            if step(row, data.time):
-                data.ctrl[actuator] = row[servo_kernel.CTRL]
+            if step(params, state, data.time):
+                data.ctrl[actuator] = state[servo_kernel.CTRL]
             mujoco.mj_step(model, data)
     assert native.stats.pulses == manual.stats.pulses > 0
     assert np.array_equal(native_physics.data.qpos, data.qpos)
@@ -314,9 +319,19 @@ def test_the_native_callback_runs_exactly_the_servo_step_on_this_datas_clock() -
 def test_a_data_without_a_servo_is_left_alone_by_the_callback() -> None:
     physics, servo = _bench()
     servo.command_angle(10 * DEG)
-    stranger = mujoco.MjData(physics.model)  # same model, no servo registered for it
-    stranger.ctrl[:] = 0.123
-    mujoco.mj_step(physics.model, stranger, nstep=50)
-    assert np.all(stranger.ctrl == 0.123)
-    physics.advance(0.1)  # meanwhile the registered one moves
+    # Another model with an actuator, and a bench whose servo was never attached: the
+    # callback recognises neither as a bench with a servo.
+    with callbacks.callbacks_suspended():
+        other = mujoco.MjModel.from_xml_string(
+            '<mujoco><worldbody><body><joint name="j"/><geom size="0.1"/></body></worldbody>'
+            '<actuator><motor joint="j"/></actuator></mujoco>'
+        )
+    bare = BallBeamPhysics()  # the same MJCF, no ServoModel: its servo parameters are 0
+    for model in (other, bare.model):
+        stranger = mujoco.MjData(model)
+        stranger.ctrl[:] = 0.123
+        mujoco.mj_step(model, stranger, nstep=50)
+        assert np.all(stranger.ctrl == 0.123)
+        assert not np.any(stranger.userdata)
+    physics.advance(0.1)  # meanwhile the bench with a servo moves
     assert physics.horn_angle() > 3 * DEG
