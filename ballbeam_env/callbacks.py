@@ -15,9 +15,10 @@ Gymnasium's own MuJoCo envs, a user's models and callbacks. The rules of sharing
   offsets found when the dispatcher is built, see :func:`_offsets`) and steps its servo; the
   data of a bench without a servo (none attached, or closed) it leaves alone. For any other
   data it calls the callback that was in the slot before it: a native one (a ctypes
-  function pointer) from native code; a Python one through a Python-level dispatcher, which
-  costs the Python call (about 1.5 µs per physics step of a bench, measured in
-  tests/test_callback_sharing.py) and is used only while such a callback is chained.
+  function pointer) from native code; a Python one through a Python-level dispatcher (native
+  code cannot call a Python callable), used only while such a callback is chained. It costs
+  MuJoCo's call into Python at every physics step of every model: a bench's step went from
+  8.0 to 11.7 µs (best of 30 runs of 1000 physics steps, slewing), about 37 µs per env step.
 * While any servo is alive the dispatcher stays in the slot; when the last one is closed, the
   callback that was there before it is put back.
 * If user code replaces or clears the callback while servos are alive, the next ``env.step``
@@ -149,16 +150,17 @@ def _scan(addresses: tuple[int, int], patterns: tuple[bytes, bytes], run: bool) 
     # several kB of array pointers; mjData.time is ~160 kB in, in MuJoCo 3–4).
     chunk = 1024
     for start in range(0, 1 << 22, chunk):
+        # A little more than the chunk, to follow a run of matching words across its end.
         found = [ctypes.string_at(a + start, chunk + 8 * 64) for a in addresses]
-        for offset in range(0, chunk, 8):
-
-            def hit(o: int) -> bool:
-                return all(f[o : o + 8] == p for f, p in zip(found, patterns, strict=True))
-
-            if hit(offset):
-                while run and offset + 8 < len(found[0]) - 8 and hit(offset + 8):
-                    offset += 8
-                return start + offset
+        hits = [
+            all(f[o : o + 8] == p for f, p in zip(found, patterns, strict=True))
+            for o in range(0, chunk + 8 * 64, 8)
+        ]
+        for i in range(chunk // 8):
+            if hits[i]:
+                while run and i + 1 < len(hits) and hits[i + 1]:
+                    i += 1
+                return start + 8 * i
     raise RuntimeError("cannot locate the fields the servo's callback reads in this MuJoCo build")
 
 

@@ -237,9 +237,9 @@ class ServoModel:
             or m.nuserdata != k.N_STATE
         ):
             raise ValueError(
-                "ServoModel: the bench's model must declare <size nuserdata=\"{}\"/> and, as its "
-                "first numeric, <numeric name=\"ballbeam_servo\" size=\"{}\"/> (the servo's "
-                "state and parameters, ballbeam_env.servo_kernel)".format(k.N_STATE, k.N_PARAMS)
+                f'ServoModel: the bench\'s model must declare <size nuserdata="{k.N_STATE}"/> '
+                f'and, as its first numeric, <numeric name="ballbeam_servo" size="{k.N_PARAMS}"/> '
+                "(the servo's state and parameters, ballbeam_env.servo_kernel)"
             )
         self._params = m.numeric_data[: k.N_PARAMS]
         self._state = d.userdata

@@ -214,7 +214,7 @@ def test_forwards_at_the_same_time_step_the_servo_once() -> None:
     # step. The first call at a time takes that time's step (the one mj_step would take), the
     # others do nothing: the two stay bit-identical.
     plain, touched = _bench(), _bench()
-    for physics, servo in (plain, touched):
+    for _, servo in (plain, touched):
         servo.command_angle(12 * DEG)
     model, data = touched[0].model, touched[0].data
     for _ in range(150):
@@ -236,7 +236,7 @@ def test_1024_alive_100_closed_the_next_make_works() -> None:
     before = callbacks.control_handlers()
     benches = [_bench() for _ in range(1024)]
     assert callbacks.control_handlers() == before + 1024
-    for physics, servo in benches[:100]:
+    for _, servo in benches[:100]:
         servo.close()
     assert callbacks.control_handlers() == before + 924  # at once, without gc
     # A closed bench is left alone by the callback: its ctrl stays where it was.
