@@ -199,8 +199,11 @@ class ServoModel:
 
     Attaching releases the physics' beam hold, sets the ``servo`` actuator's gains, the
     motor's damping and the rotor's inertia from ``params``, frees the gear play (when the
-    backlash flaw is on) and routes MuJoCo's control callback for this ``MjData`` here. The
-    servo starts at level.
+    backlash flaw is on) and writes the servo's parameters into the model (the numeric
+    ``ballbeam_servo``): from then on MuJoCo's control callback (:mod:`ballbeam_env.callbacks`)
+    steps the servo of every ``MjData`` of this model, its state in the data's ``userdata``.
+    The servo starts at level. A copy (``copy.deepcopy``, pickle) is a servo of its own, on a
+    copy of the physics; :meth:`close` switches it off.
 
     Parameters
     ----------
