@@ -392,6 +392,7 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
 
     # --- episode -------------------------------------------------------------------------------
     def reset_model(self) -> np.ndarray:
+        check_installed()  # as in step(): the reset simulates the first frame
         rng = self.np_random
         physics = self.physics
         physics.reset()

@@ -445,3 +445,21 @@ def test_callbacks_suspended_still_suspends_the_servo() -> None:
     assert mujoco.get_mjcb_control() is installed
     physics.advance(0.4)
     assert abs(_shaft_error_deg(physics, 10.0)) < 1.0
+
+
+def test_reset_puts_a_cleared_callback_back_before_its_first_frame(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(callbacks._slot, "warned", False)
+    env = gym.make("BallBeam-v0", obs_mode="state")
+    reference = gym.make("BallBeam-v0", obs_mode="state")
+    first, _ = reference.reset(seed=4)
+    mujoco.set_mjcb_control(None)
+    with pytest.warns(RuntimeWarning, match=r"mujoco\.set_mjcb_control"):
+        obs, _ = env.reset(seed=4)
+    assert np.array_equal(obs, first)  # the first frame ran with the servo
+    for _ in range(20):
+        env.step(np.array([-0.5], dtype=np.float32))
+    assert abs(_shaft_error_deg(env.unwrapped.physics, -10.0)) < 1.0
+    env.close()
+    reference.close()
