@@ -141,6 +141,12 @@ class BallBeamPhysics:
         """A copy (``copy.deepcopy``, pickle) is a bench of its own: its model and data are
         copies (the data's userdata carries the servo's state, the model its parameters), its
         servo a :class:`~ballbeam_env.servo.ServoModel` of its own."""
+        servo = self.servo
+        if servo is not None and not hasattr(type(servo), "__setstate__"):
+            raise TypeError(
+                f"cannot copy a BallBeamPhysics with a {type(servo).__name__} attached (it holds "
+                "views of this physics' data, a copy would drive nothing): make a new one"
+            )
         state = {key: value for key, value in self.__dict__.items() if key not in self._VIEWS}
         state.pop("model")  # the data's copy brings its own model: one model for both
         return state

@@ -308,6 +308,16 @@ def test_a_copy_of_the_bench_has_a_working_servo_of_its_own(how: str) -> None:
     assert callbacks.control_handlers() == live
 
 
+def test_a_physics_whose_servo_cannot_be_copied_refuses_to_be_copied() -> None:
+    env = gym.make("BallBeamQuanser-v0")  # the SRV02 holds a view of the data's ctrl
+    physics = env.unwrapped.physics
+    with pytest.raises(TypeError, match="SRV02Model"):
+        copy.deepcopy(physics)
+    with pytest.raises(TypeError, match="SRV02Model"):
+        pickle.dumps(physics)
+    env.close()
+
+
 @pytest.mark.parametrize("how", ["copy", "deepcopy", "pickle", "mj_copyData"])
 def test_stepping_a_copy_of_the_data_runs_the_servo(how: str) -> None:
     physics, servo = _bench()
