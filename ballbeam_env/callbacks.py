@@ -314,12 +314,13 @@ def _reclaim() -> None:
         if _slot.warned:
             return
         _slot.warned = True
+    chained = "no other callback" if current is None else repr(current)
     warnings.warn(
         "MuJoCo's control callback was replaced or cleared (mujoco.set_mjcb_control) while "
-        "ballbeam servos were alive: ballbeam put its dispatcher back, which calls "
-        f"{current!r} for every other MjData. Install your callback before making envs, or "
-        "leave the slot to ballbeam while they live (docs/env.md, 'Sharing the process with "
-        "other MuJoCo code').",
+        "ballbeam servos were alive, which switched their servos off: ballbeam put its "
+        f"dispatcher back, chaining to {chained} for every other model's data. Install your "
+        "callback before making envs, or leave the slot to ballbeam while they live "
+        "(docs/env.md, 'Sharing the process with other MuJoCo code').",
         RuntimeWarning,
         stacklevel=3,
     )

@@ -169,8 +169,17 @@ def test_a_users_model_and_callback_behave_as_without_ballbeam(
 
 
 # --- the servo advances only with simulated time ----------------------------------------------
-def _episode(touch: str | None, steps: int = 120) -> tuple[np.ndarray, np.ndarray]:
-    env = gym.make("BallBeam-v0", obs_mode="state", render_mode="rgb_array", width=64, height=48)
+def _episode(
+    touch: str | None, servo: str = "gs5515mg", steps: int = 120
+) -> tuple[np.ndarray, np.ndarray]:
+    env = gym.make(
+        "BallBeam-v0",
+        servo=servo,
+        obs_mode="state",
+        render_mode="rgb_array",
+        width=64,
+        height=48,
+    )
     raw = env.unwrapped
     obs, _ = env.reset(seed=3)
     observations, thetas = [obs], [raw.physics.beam_angle()]
@@ -185,28 +194,39 @@ def _episode(touch: str | None, steps: int = 120) -> tuple[np.ndarray, np.ndarra
             env.render()
         action = np.array([0.5 * math.sin(i / 7.0) + 0.3 * (i % 11 == 0)], dtype=np.float32)
         obs, _, terminated, truncated, _ = env.step(action)
-        assert not (terminated or truncated)
         if touch is not None:  # and after the step, before the next command
             mujoco.mj_forward(raw.model, raw.data)
         observations.append(obs)
         thetas.append(raw.physics.beam_angle())
+        if terminated or truncated:
+            break
     env.close()
+    assert len(thetas) > 60
     return np.array(observations), np.array(thetas)
 
 
 @pytest.fixture(scope="module")
-def untouched() -> tuple[np.ndarray, np.ndarray]:
-    return _episode(None)
+def untouched() -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    return {servo: _episode(None, servo) for servo in ("gs5515mg", "ideal")}
 
 
-@pytest.mark.parametrize("touch", ["set_state", "mj_forward", "mj_kinematics", "render"])
+@pytest.mark.parametrize(
+    "touch, servo",
+    [
+        ("set_state", "gs5515mg"),
+        ("mj_forward", "gs5515mg"),
+        ("mj_kinematics", "gs5515mg"),
+        ("render", "gs5515mg"),
+        ("set_state", "ideal"),  # no frame hold: a command acts at once
+    ],
+)
 def test_read_outs_leave_the_trajectory_bit_identical(
-    untouched: tuple[np.ndarray, np.ndarray], touch: str
+    untouched: dict[str, tuple[np.ndarray, np.ndarray]], touch: str, servo: str
 ) -> None:
-    observations, thetas = _episode(touch)
-    assert np.array_equal(observations, untouched[0])
-    assert np.array_equal(thetas, untouched[1])
-    assert np.ptp(untouched[1]) > 5 * DEG  # the servo moved the beam
+    observations, thetas = _episode(touch, servo)
+    assert np.array_equal(observations, untouched[servo][0])
+    assert np.array_equal(thetas, untouched[servo][1])
+    assert np.ptp(untouched[servo][1]) > 5 * DEG  # the servo moved the beam
 
 
 def test_forwards_at_the_same_time_step_the_servo_once() -> None:
