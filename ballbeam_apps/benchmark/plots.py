@@ -10,6 +10,7 @@ import numpy as np
 
 from ballbeam_apps.benchmark.scenarios import Scenario
 from ballbeam_apps.files import atomic_write
+from ballbeam_env.metrics import reference_steps
 
 __all__ = ["plot_flaws", "plot_scenario", "plot_spread"]
 
@@ -35,11 +36,11 @@ def plot_scenario(
     first = next(iter(recordings.values()))["arrays"]
     t, x_ref = first["t"], first["x_ref"]
     t_end = t[-1]
-    changes = np.flatnonzero(np.diff(x_ref) != 0.0) + 1
-    if scenario.kind == "steps" and changes.size and t[-1] - t[changes[-1]] < 0.5:
+    steps = reference_steps(t, x_ref) if scenario.kind == "steps" else []
+    if steps and t[-1] - steps[-1].t0 < 0.5:
         # The record ends just after the next period has begun (t = duration): that last
         # step is not drawn, so the plot ends on the test's last hold.
-        t_end = t[changes[-1] - 1]
+        t_end = t[steps[-1].start - 1]
     theory_x = theory_response(t, x_ref) if theory else None
     keep = t <= t_end
     top.plot(t[keep], x_ref[keep] * 1e3, color="black", lw=1.2, ls="--", label="reference")

@@ -19,7 +19,7 @@ import gymnasium
 import numpy as np
 
 import ballbeam_env  # noqa: F401 - registers BallBeam-v0
-from ballbeam_env.metrics import iae, step_metrics
+from ballbeam_env.metrics import iae, reference_steps, step_metrics
 from ballbeam_env.rollout import run_episode
 from controllers import make_controller
 
@@ -93,7 +93,7 @@ class SquareRun:
 
         Holds shorter than ``after`` (the run's last frame opens a new one) are skipped.
         """
-        changes = (np.nonzero(np.diff(self.x_ref))[0] + 1).tolist()
+        changes = [step.start for step in reference_steps(self.t, self.x_ref)]
         bounds = [0, *changes, self.t.size]
         dt = float(np.median(np.diff(self.t)))
         skip = int(round(after / dt))
@@ -117,19 +117,13 @@ class SquareRun:
         change, so that t0 is the change); settling is ``inf`` if the ball is still outside
         the band when the next change comes.
         """
-        changes = np.nonzero(np.diff(self.x_ref) != 0.0)[0] + 1
-        bounds = [*changes.tolist(), self.t.size]
         out = []
-        for k0, k1 in zip(bounds[:-1], bounds[1:], strict=True):
-            if k1 - k0 < 2:
+        for step in reference_steps(self.t, self.x_ref):
+            if step.stop - step.start < 2:
                 continue
-            sl = slice(k0 - 1, k1)
-            args = (self.t[sl], self.x[sl])
-            kw = {
-                "y0": float(self.x_ref[k0 - 1]),
-                "y_final": float(self.x_ref[k0]),
-                "t0": float(self.t[k0 - 1]),
-            }
+            k = step.start - 1  # the sample before the change: t0 is the change
+            args = (self.t[k : step.stop], self.x[k : step.stop])
+            kw = {"y0": step.y0, "y_final": step.y_final, "t0": float(self.t[k])}
             m2 = step_metrics(*args, band=0.02, **kw)
             m5 = step_metrics(*args, band=0.05, **kw)
             out.append(StepScore(kw["t0"], m2.settling_time, m5.settling_time, m2.overshoot))

@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 from ballbeam_apps.training.config import ENV_ID
-from ballbeam_env.metrics import control_effort, step_metrics
+from ballbeam_env.metrics import control_effort, reference_steps, step_metrics
 from ballbeam_env.rollout import run_episode
 
 __all__ = [
@@ -111,18 +111,21 @@ def _transitions(
     t: np.ndarray, x: np.ndarray, x_ref: np.ndarray, cmd_deg: np.ndarray, window_s: float
 ) -> list[dict[str, float]]:
     """Every reference jump of at least 300 mm: settling (2 %), overshoot, effort in the window."""
+    if t.size < 2:
+        return []
     steps: list[dict[str, float]] = []
-    for k in np.nonzero(np.abs(np.diff(x_ref)) >= 0.3)[0]:
-        t0 = float(t[k])  # x_ref jumps between samples k and k+1: applied after t[k]
+    for step in reference_steps(t, x_ref, min_step=0.3):
+        k = step.start - 1  # x_ref jumps between samples k and k+1: applied after t[k]
+        t0 = float(t[k])
         end = np.searchsorted(t, t0 + window_s)
-        if end - (k + 1) < 10:
+        if end - step.start < 10:
             continue
         sl = slice(k, end)
-        m = step_metrics(t[sl], x[sl], y0=float(x_ref[k]), y_final=float(x_ref[k + 1]), t0=t0)
+        m = step_metrics(t[sl], x[sl], y0=step.y0, y_final=step.y_final, t0=t0)
         steps.append(
             {
                 "t0": t0,
-                "size": float(x_ref[k + 1] - x_ref[k]),
+                "size": step.y_final - step.y0,
                 "settling_time": _finite(m.settling_time),
                 "overshoot": float(m.overshoot),
                 "effort_deg": control_effort(cmd_deg[sl]),
