@@ -11,7 +11,9 @@ Modules, bottom up:
 - :mod:`.bench_model`, :mod:`.tunings`, :mod:`.estimator`, :mod:`.bench_controller`: the
   controller on the UFPA bench (:class:`BenchStateFeedback`);
 - :mod:`.registry`: the registered ``"place"``, ``"lqr"``, ``"lqr_bench"``, ``"lqr_fast"``;
-- :mod:`.quanser`: the controller on the Quanser bench (:class:`QuanserStateFeedback`).
+- :mod:`.quanser`: the controller on the Quanser bench (:class:`QuanserStateFeedback`);
+- :mod:`.step_runs`: its design's step responses on linear plants (:func:`linear_step`), for
+  the reports.
 
 Importing the package registers the controllers. ``docs/controllers.md`` derives the bench
 design; ``docs/nascimento2021.md`` compares the paper's numbers with these.
@@ -61,11 +63,8 @@ from controllers.state_feedback.quanser import (
     NASCIMENTO_PLACE,
     QUANSER_KWARGS,
     QuanserStateFeedback,
-    StepRun,
     beam_angle_command,
     is_quanser_env,
-    linear_step,
-    step_run_metrics,
     to_paper_state,
 )
 from controllers.state_feedback.registry import (
@@ -74,6 +73,7 @@ from controllers.state_feedback.registry import (
     PRESET_MODULES,
     register_preset_factory,
 )
+from controllers.state_feedback.step_runs import StepRun, linear_step, step_run_metrics
 from controllers.state_feedback.tables import (
     NASCIMENTO_DESIGNS,
     NASCIMENTO_OBSERVER_POLES,

@@ -30,13 +30,14 @@ def closed_loop(
     K: ArrayLike,
     N: float,
     Ke: ArrayLike | None = None,
+    plant: tuple[ArrayLike, ArrayLike] | None = None,
 ) -> control.StateSpace:
     """Closed loop from the reference to (y, u), with or without a full-order observer.
 
     Parameters
     ----------
     A, B, C : array_like, shapes (n, n), (n, 1), (1, n)
-        Plant.
+        The model the design uses (and the plant, unless ``plant`` is given).
     K : array_like, shape (1, n)
         State-feedback gain.
     N : float
@@ -47,6 +48,11 @@ def closed_loop(
         u = −K x̂ + N r, and the state is (x, x̂):
         ẋ = A x − B K x̂ + B N r,  x̂' = Ke C x + (A − BK − Ke C) x̂ + B N r.
         Its eigenvalues are those of A − BK and A − Ke C (separation, Eq. 3.39).
+    plant : (array_like, array_like), optional
+        ``(Ap, Bp)``, shapes (n, n), (n, 1): the plant the loop drives when it is not the
+        model (a model mismatch; same state and measurement y = C x). The plant's rows become
+        ẋ = Ap x − Bp K x + Bp N r (true state) or ẋ = Ap x − Bp K x̂ + Bp N r (observer); the
+        observer keeps the model A, B. Default: the model itself.
 
     Returns
     -------
@@ -57,17 +63,21 @@ def closed_loop(
     n = A_.shape[0]
     if not math.isfinite(float(N)):
         raise ValueError(f"N={N!r} must be finite")
+    if plant is None:
+        Ap, Bp = A_, B_  # noqa: N806
+    else:
+        Ap, Bp, _, _ = siso_loop("closed_loop's plant", plant[0], plant[1], C_, K_)  # noqa: N806
     if Ke is None:
-        a_cl = A_ - B_ @ K_
-        b_cl = B_ * N
+        a_cl = Ap - Bp @ K_
+        b_cl = Bp * N
         c_cl = np.vstack([C_, -K_])
         d_cl = np.array([[0.0], [N]])
     else:
         Ke_ = np.asarray(Ke, dtype=float).reshape(-1, 1)
         if Ke_.shape != (n, 1):
             raise ValueError(f"Ke must have shape ({n}, 1), got {Ke_.shape}")
-        a_cl = np.block([[A_, -B_ @ K_], [Ke_ @ C_, A_ - B_ @ K_ - Ke_ @ C_]])
-        b_cl = np.vstack([B_ * N, B_ * N])
+        a_cl = np.block([[Ap, -Bp @ K_], [Ke_ @ C_, A_ - B_ @ K_ - Ke_ @ C_]])
+        b_cl = np.vstack([Bp * N, B_ * N])
         c_cl = np.block([[C_, np.zeros((1, n))], [np.zeros((1, n)), -K_]])
         d_cl = np.array([[0.0], [N]])
     return control.ss(a_cl, b_cl, c_cl, d_cl)

@@ -30,7 +30,8 @@ through the track's calibration). The encoder is not used: the paper's observer 
 The nonlinear bench departs from the paper's linear simulation through the effective rolling
 radius (the ball rolls on two rods, ẍ = g sin α / (1 + 2R²/(5r²)) = 6.40 α, not 7.007 α), the
 linkage's geometry, the SRV02's position loop (lag, droop, ±10 V), the track's noise and
-12-bit codes and the ball's rolling resistance: :func:`linear_step` gives the linear part,
+12-bit codes and the ball's rolling resistance:
+:func:`controllers.state_feedback.step_runs.linear_step` gives the linear part,
 ``scripts/quanser_report.py`` measures the rest and ``docs/quanser.md`` explains them.
 """
 
@@ -41,12 +42,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import control
 import numpy as np
 from numpy.typing import NDArray
 
 from ballbeam_env.checks import choice
-from ballbeam_env.metrics import step_metrics
 from controllers.base import Controller
 from controllers.state_feedback.design import (
     feedback_eigenvalues,
@@ -61,8 +60,6 @@ from controllers.state_feedback.registry import refuse_unknown, register_preset_
 from controllers.state_feedback.tables import (
     NASCIMENTO_DESIGNS,
     NASCIMENTO_OBSERVER_POLES,
-    NASCIMENTO_SPEC,
-    design_gain,
 )
 
 __all__ = [
@@ -71,11 +68,8 @@ __all__ = [
     "NASCIMENTO_PLACE",
     "QUANSER_KWARGS",
     "QuanserStateFeedback",
-    "StepRun",
     "beam_angle_command",
     "is_quanser_env",
-    "linear_step",
-    "step_run_metrics",
     "to_paper_state",
 ]
 
@@ -337,90 +331,6 @@ class QuanserStateFeedback(Controller):
     def observer_eigenvalues(self) -> NDArray[np.complex128]:
         """Eigenvalues of Nascimento (2021)'s A − Ke C, 1/s."""
         return feedback_eigenvalues(self.A, self.Ke, self.C)
-
-
-# Step responses of the design on linear plants (the bench's: ballbeam_apps.reports.quanser)
-
-
-@dataclass(frozen=True)
-class StepRun:
-    """One step response from the middle of the beam, on a linear model or the bench."""
-
-    t: Matrix
-    """s, sample times (the step is applied at t = 0)."""
-    x: Matrix
-    """m, the ball's position."""
-    amplitude: float
-    """m, the step."""
-    overshoot: float
-    """M_p, fraction (:func:`ballbeam_env.metrics.step_metrics`)."""
-    settling_time: float
-    """s, 2 % settling time."""
-    peak_beam_angle: float = math.nan
-    """rad, max |α_b| (bench runs)."""
-    peak_servo_speed: float = math.nan
-    """rad/s, max |θ̇| of the SRV02's shaft (bench runs)."""
-    voltage_saturated: float = math.nan
-    """Fraction of samples with the SRV02's drive at its ±10 V limit (bench runs)."""
-    generator_clamped: int = 0
-    """Samples at which the command generator met the servo's travel (bench runs)."""
-    terminated: str = ""
-    """Why the episode ended early, or "" (bench runs)."""
-
-
-def step_run_metrics(t: Matrix, x: Matrix, amplitude: float) -> tuple[float, float]:
-    """Overshoot (fraction) and 2 % settling time (s) of a step of ``amplitude`` from 0 at t[0]."""
-    m = step_metrics(t, x, 0.0, amplitude, band=NASCIMENTO_SPEC.band)
-    return m.overshoot, m.settling_time
-
-
-def linear_step(
-    method: str,
-    a: float | None = None,
-    kappa: float = 0.0,
-    observer: bool = False,
-    amplitude: float = 0.05,
-    duration: float = 8.0,
-    dt: float = 1e-3,
-) -> StepRun:
-    """Nascimento (2021)'s design (default gains) on a linear plant r̈ = a α + κ α̈, α̈ = u.
-
-    Parameters
-    ----------
-    method : {"place", "lqr"}
-        Nascimento (2021)'s third pole set or its Q = diag(1, 0, 1, 0), R = 0.002 LQR.
-    a : float, optional
-        m/s²/rad; default Nascimento (2021)'s own −7.007 (its simulation).
-    kappa : float
-        m/rad, the push of α̈ on the ball (0 in Nascimento (2021)).
-    observer : bool
-        Feed back the paper's observer (designed on its own model) instead of the true state.
-    amplitude, duration, dt : float
-        Step, m; record length and sample period, s.
-    """
-    choice("method", method, METHODS)
-    A, B, C, _ = linear_model("quanser")  # noqa: N806
-    design = NASCIMENTO_PLACE if method == "place" else NASCIMENTO_LQR
-    K = design_gain(design, A, B)  # noqa: N806
-    N = paper_reference_gain(K)  # noqa: N806
-    Ap = A.copy()  # noqa: N806
-    if a is not None:
-        Ap[1, 2] = a
-    Bp = np.array([[0.0], [kappa], [0.0], [1.0]])  # noqa: N806
-    if observer:
-        Ke = observer_gain(A, C, NASCIMENTO_OBSERVER_POLES)  # noqa: N806
-        acl = np.block([[Ap, -Bp @ K], [Ke @ C, A - B @ K - Ke @ C]])
-        bcl = np.vstack([Bp * N, B * N])
-        ccl = np.hstack([C, np.zeros((1, 4))])
-    else:
-        acl, bcl, ccl = Ap - Bp @ K, Bp * N, C
-    t = np.arange(int(round(duration / dt)) + 1) * dt
-    resp = control.forced_response(
-        control.ss(acl, bcl, ccl, 0.0), T=t, U=np.full(t.size, amplitude)
-    )
-    x = np.asarray(resp.outputs, dtype=float).reshape(-1)
-    mp, ts = step_run_metrics(t, x, amplitude)
-    return StepRun(t=t, x=x, amplitude=amplitude, overshoot=mp, settling_time=ts)
 
 
 QUANSER_KWARGS: tuple[str, ...] = (
