@@ -137,12 +137,13 @@ def _transitions(
 def evaluate_controller(controller: Any, case: EvalCase, window_s: float = 5.0) -> EpisodeResult:
     """Run ``controller`` for one case on a fresh ``BallBeam-v0``; score the episode.
 
-    The error is |x − x_ref| every 20 ms after each step, over the whole episode (the reset's
-    sample is not scored); a lost ball (the episode ends early) is reported with the error of
-    the steps it lasted. For every reference jump of at least 300 mm (the square test's 350 mm
-    steps) the 2 % settling time, overshoot and the control effort (total variation of θ_cmd,
-    degrees) over ``window_s`` after it. A controller with ``rebind(env)`` is first bound to
-    the episode's env (:class:`Rebinding`).
+    The error is |x − x_ref| every 20 ms after each step, over the whole episode (the reset's sample
+    is not scored). A lost ball (:attr:`~ballbeam_env.rollout.Rollout.lost`: the episode terminated
+    early, as the benchmark counts it) is reported with the error of the steps it lasted; a physics
+    warning is reported in ``termination``, not as lost. For every reference jump of at least 300 mm
+    (the square test's 350 mm steps) the 2 % settling time, overshoot and the control effort (total
+    variation of θ_cmd, degrees) over ``window_s`` after it. A controller with ``rebind(env)`` is
+    first bound to the episode's env (:class:`Rebinding`).
     """
     steps_total = int(round(case.seconds / DT))
     env = gym.make(
@@ -158,10 +159,10 @@ def evaluate_controller(controller: Any, case: EvalCase, window_s: float = 5.0) 
         rollout = run_episode(env, controller, seed=case.seed, steps=steps_total)
     finally:
         env.close()
-    termination = None
-    if rollout.terminated or rollout.truncated:
-        info = rollout.last_info
-        termination = info.get("termination") or info.get("truncation")
+    # Why the episode ended early: the ball lost, or a physics warning (Rollout.truncation is
+    # "truncated" for the time limit, the episode's planned end).
+    early_truncation = rollout.truncation if rollout.truncation != "truncated" else None
+    termination = rollout.termination or early_truncation
     # The samples after each step (the reset's sample first in the recording).
     t, x, x_ref = rollout["t"][1:], rollout["x"][1:], rollout["x_ref"][1:]
     cmd_deg = np.degrees(rollout["theta_cmd"][1:])
@@ -171,7 +172,7 @@ def evaluate_controller(controller: Any, case: EvalCase, window_s: float = 5.0) 
         seed=case.seed,
         randomize=case.randomize,
         seconds=float(rollout.steps * DT),
-        lost=termination is not None and termination != "TimeLimit",
+        lost=rollout.lost,
         termination=termination,
         mean_abs_error=float(np.mean(np.abs(err))),
         rms_error=float(np.sqrt(np.mean(err**2))),
