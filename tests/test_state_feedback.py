@@ -306,6 +306,41 @@ def test_observer_loop_has_separated_poles_and_the_same_step(design: NascimentoD
     np.testing.assert_allclose(b.u, a.u, atol=1e-7)
 
 
+def test_closed_loop_on_a_mismatched_plant() -> None:
+    """``plant=(Ap, Bp)``: the plant's rows use Ap, Bp, the observer keeps the model; the
+    model itself as the plant is the default loop, and the true-state loop's poles are those
+    of Ap − Bp K."""
+    A, B, C, _ = linear_model("quanser")
+    K = design_gain(PLACE[-1], A, B)
+    Ke = observer_gain(A, C, NASCIMENTO_OBSERVER_POLES)
+    n1 = paper_reference_gain(K)
+    Ap = A.copy()
+    Ap[1, 2] = -6.4
+    Bp = np.array([[0.0], [0.03], [0.0], [1.0]])
+    for gain in (None, Ke):
+        same = closed_loop(A, B, C, K, n1, gain, plant=(A, B))
+        default = closed_loop(A, B, C, K, n1, gain)
+        for m in ("A", "B", "C", "D"):
+            np.testing.assert_array_equal(getattr(same, m), getattr(default, m))
+    true_state = closed_loop(A, B, C, K, n1, plant=(Ap, Bp))
+    np.testing.assert_allclose(
+        np.sort_complex(np.linalg.eigvals(true_state.A)),
+        np.sort_complex(np.linalg.eigvals(Ap - Bp @ K.reshape(1, -1))),
+        rtol=1e-12,
+    )
+    observed = closed_loop(A, B, C, K, n1, Ke, plant=(Ap, Bp))
+    np.testing.assert_array_equal(observed.A[:4, :4], Ap)
+    np.testing.assert_array_equal(observed.A[:4, 4:], -Bp @ K.reshape(1, -1))
+    np.testing.assert_array_equal(observed.A[4:, 4:], A - B @ K.reshape(1, -1) - Ke @ C)
+    np.testing.assert_array_equal(observed.B[4:], B * n1)
+    # A mismatch leaves the estimate's error excited: the loop differs from the true-state one.
+    a = simulate_step(true_state, t_end=5.0, dt=0.01)
+    b = simulate_step(observed, t_end=5.0, dt=0.01)
+    assert np.max(np.abs(b.y - a.y)) > 1e-4
+    with pytest.raises(ValueError, match="closed_loop's plant"):
+        closed_loop(A, B, C, K, n1, plant=(Ap[:3, :3], Bp))
+
+
 @pytest.mark.parametrize("design", NASCIMENTO_DESIGNS, ids=lambda d: d.key)
 def test_simulation_matches_an_independent_transfer_function(design: NascimentoDesign) -> None:
     # With Eq. 3.26's feed the loop is p(0)/p(s), p the closed-loop characteristic polynomial:
