@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import functools
 import inspect
-import os
-import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from controllers.base import POLICY_SUFFIXES, is_policy_path
 
 __all__ = [
     "ControllerSpecError",
@@ -28,8 +28,6 @@ __all__ = [
     "registered_controllers",
 ]
 
-POLICY_SUFFIXES = (".zip", ".pt", ".pth", ".onnx", ".pkl")
-"""File endings that make a spec a policy file rather than a controller name."""
 POLICY_KWARGS = ("path", "policy", "policy_path", "model_path", "checkpoint")
 """Keyword names a policy-loading factory may take the file by (the first in its signature)."""
 ENV_SETTINGS = frozenset({"obs_mode"})
@@ -38,16 +36,6 @@ ENV_SETTINGS = frozenset({"obs_mode"})
 
 class ControllerSpecError(ValueError):
     """A spec that names no usable controller (the message says why and what would do)."""
-
-
-def is_policy_path(spec: str) -> bool:
-    """Whether ``spec`` is a policy file's path rather than a registered controller's name."""
-    return (
-        os.sep in spec
-        or "/" in spec
-        or spec.lower().endswith(POLICY_SUFFIXES)
-        or (Path(spec).is_file() and not re.fullmatch(r"[A-Za-z_][\w-]*", spec))
-    )
 
 
 def registered_controllers() -> dict[str, Callable[..., Any]]:
@@ -71,14 +59,10 @@ def build_controller(spec: str, env: Any) -> Any:
     """
     from controllers import make_controller
 
-    if not is_policy_path(spec):
+    registry = registered_controllers()
+    if not is_policy_path(spec) or spec in registry:  # a factory may be registered by a path
         return make_controller(spec, env)
-    try:  # the factory may accept a path as the name itself
-        return make_controller(spec, env)
-    except ValueError as exc:
-        if "not known" not in str(exc):
-            raise
-    factory = registered_controllers().get("ppo")
+    factory = registry.get("ppo")
     if factory is None:
         raise ControllerSpecError(
             f"controller {spec!r} is a policy file, but no policy-loading controller ('ppo', "

@@ -10,8 +10,11 @@ constants.
 from __future__ import annotations
 
 import importlib
+import os
+import re
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -21,7 +24,9 @@ __all__ = [
     "CONTROLLERS",
     "Controller",
     "LinearDesign",
+    "POLICY_SUFFIXES",
     "available_controllers",
+    "is_policy_path",
     "make_controller",
     "register_controller",
 ]
@@ -92,6 +97,26 @@ def register_controller(
     return decorate
 
 
+POLICY_SUFFIXES: tuple[str, ...] = (".zip", ".pt", ".pth", ".onnx", ".pkl")
+"""File endings that make a spec a policy file rather than a controller name."""
+
+
+def is_policy_path(spec: str) -> bool:
+    """Whether ``spec`` is a policy file's path rather than a registered controller's name.
+
+    A path has a directory part, one of :data:`POLICY_SUFFIXES` (any case), or names an
+    existing file that no controller could be called (not a bare identifier). The one rule for
+    :func:`make_controller` and ``ballbeam_apps.controller_specs``.
+    """
+    spec = str(spec)
+    return (
+        os.sep in spec
+        or "/" in spec
+        or spec.lower().endswith(POLICY_SUFFIXES)
+        or (Path(spec).is_file() and not re.fullmatch(r"[A-Za-z_][\w-]*", spec))
+    )
+
+
 def make_controller(name: str, env: Any, **kwargs: Any) -> Controller:
     """Build the controller ``name`` for ``env`` (a ``BallBeam-v0``, wrapped or not).
 
@@ -100,7 +125,8 @@ def make_controller(name: str, env: Any, **kwargs: Any) -> Controller:
     name : str
         ``"pd"`` (the firmware of Côrte Real (2021)), ``"place"``, ``"lqr"`` (the designs of
         Nascimento (2021) on the bench), ``"ppo"`` (the shipped policy), or a path to a policy
-        file; :func:`available_controllers` lists the names.
+        file (:func:`is_policy_path`), loaded by ``"ppo"``; :func:`available_controllers` lists
+        the names.
     env : gymnasium.Env
     **kwargs
         Passed to the controller (e.g. ``Kp=0.5`` for ``"pd"``).
@@ -111,7 +137,7 @@ def make_controller(name: str, env: Any, **kwargs: Any) -> Controller:
         For an unknown name; the message lists the known ones.
     """
     _load_builtin()
-    if name not in CONTROLLERS and str(name).endswith(".zip"):
+    if name not in CONTROLLERS and "ppo" in CONTROLLERS and is_policy_path(name):
         # A path to a learned policy checkpoint (its JSON card beside it): see controllers.ppo.
         return CONTROLLERS["ppo"](env, path=name, **kwargs)
     if name not in CONTROLLERS:
