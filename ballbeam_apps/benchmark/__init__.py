@@ -17,11 +17,12 @@ set-points, a tap on the ball at rest, the bench's flaws switched off one at a t
 randomised benches. ``docs/benchmark.md`` says what each scenario and metric means.
 
 Every episode's recording is cached in ``DIR/.cache/episodes`` under a hash of everything that
-determines it (:mod:`~ballbeam_apps.benchmark.episodes`), written atomically, so that an
-interrupted run leaves no half-written file and a rerun resumes where it stopped; ``--force``
-recomputes. Episodes run in ``--jobs`` spawned processes.
+determines it (:mod:`~ballbeam_apps.benchmark.cache`), written atomically, so that an
+interrupted run leaves no half-written file and a rerun resumes where it stopped; a damaged
+cached file is simulated again; ``--force`` recomputes. Episodes run in ``--jobs`` spawned
+processes.
 
-Modules: :mod:`.scenarios`, :mod:`.config`, :mod:`.episodes` (plan, run, cache),
+Modules: :mod:`.scenarios`, :mod:`.config`, :mod:`.episodes` (plan, run), :mod:`.cache`,
 :mod:`.scoring`, :mod:`.report` (tables), :mod:`.plots`, :mod:`.video`, :mod:`.run`,
 :mod:`.cli`.
 

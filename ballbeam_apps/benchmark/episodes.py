@@ -1,16 +1,16 @@
-"""The benchmark's episodes: the plan, one recorded run, and the cache of recordings.
+"""The benchmark's episodes: the plan and one recorded run (stored by :mod:`.cache`).
 
 Every episode's recording is cached under a hash of everything that determines it
 (:attr:`Episode.key`: controller, env configuration, seed, duration, tap, and the source code
-of the simulation and the controllers, :func:`code_version`), written atomically, so that an
-interrupted run leaves no half-written file and a rerun resumes where it stopped.
+that makes a recording, :func:`~ballbeam_apps.benchmark.cache.code_version`), written
+atomically, so that an interrupted run leaves no half-written file and a rerun resumes where it
+stopped.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
-import importlib.resources
 import json
 import os
 import re
@@ -19,8 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from ballbeam_apps.benchmark.cache import FORMAT, RECORDED, cache_path, code_version, save_recording
 from ballbeam_apps.benchmark.config import DT, BenchmarkConfig
 from ballbeam_apps.benchmark.scenarios import SCENARIOS, flaw_variants
 from ballbeam_apps.controller_specs import (
@@ -28,21 +27,17 @@ from ballbeam_apps.controller_specs import (
     controller_env_overrides,
     is_policy_path,
 )
-from ballbeam_apps.files import atomic_write, file_hash
+from ballbeam_apps.files import file_hash
 
 __all__ = [
     "Episode",
     "Row",
-    "cache_path",
-    "code_version",
-    "load_recording",
+    "episode_job",
     "make_env",
     "plan_episodes",
     "record_episode",
+    "worker_init",
 ]
-
-RECORDED = ("t", "x", "x_ref", "x_sensed", "theta", "theta_cmd", "qpos", "action", "act_us")
-"""The arrays of a recording the cache keeps (the rollout's reward is not scored)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,7 +60,7 @@ class Episode:
     identity: str
     """Canonical JSON of the controller's identity (name, or policy path and hash)."""
     code_version: str
-    """Hash of the simulator's and the controllers' source files (:func:`code_version`)."""
+    """Hash of the source files that make a recording (:func:`.cache.code_version`)."""
 
     @property
     def key(self) -> str:
@@ -79,7 +74,8 @@ class Episode:
                 "tap_time": self.tap_time,
                 "tap_velocity": self.tap_velocity if self.tap_time is not None else None,
                 "code": self.code_version,
-                "format": 1,
+                "dt": DT,
+                "format": FORMAT,
             },
             sort_keys=True,
         )
@@ -178,33 +174,6 @@ def record_episode(episode: Episode) -> dict[str, Any]:
     return {"arrays": arrays, "meta": meta}
 
 
-# --- the cache --------------------------------------------------------------------------------
-
-
-def cache_path(cache_dir: Path, key: str) -> Path:
-    """The cache file of the recording ``key``."""
-    return cache_dir / f"{key}.npz"
-
-
-def save_recording(path: Path, recording: dict[str, Any]) -> None:
-    """Store a recording atomically (``meta`` as a JSON string beside the arrays)."""
-    with atomic_write(path, "wb") as handle:
-        np.savez(handle, meta=np.array(json.dumps(recording["meta"])), **recording["arrays"])
-
-
-def load_recording(path: Path) -> dict[str, Any] | None:
-    """A cached recording, or None if absent or unreadable (then it is simply rerun)."""
-    if not path.is_file():
-        return None
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-            arrays = {name: data[name] for name in data.files if name != "meta"}
-    except (OSError, ValueError, KeyError, EOFError, json.JSONDecodeError):
-        return None
-    return {"arrays": arrays, "meta": meta}
-
-
 def episode_job(episode: Episode, cache_dir: str) -> tuple[str, float]:
     """Worker entry point: simulate, store atomically, return (key, wall seconds)."""
     start = time.perf_counter()
@@ -234,39 +203,6 @@ def worker_init() -> None:
 
 
 # --- the plan ---------------------------------------------------------------------------------
-
-
-def code_version() -> str:
-    """Hash of the source files that can change a recording.
-
-    Every Python source of the simulation package :mod:`ballbeam_env` (recursively: its
-    subpackages and compiled kernels included), its MJCF assets, and every file of
-    :mod:`controllers`. Editing any of them invalidates the cached episodes; editing the
-    benchmark itself (scoring, tables, plots) does not: it works on the recordings.
-    """
-    import ballbeam_env
-    import controllers
-
-    def sources(root: Path, pattern: str) -> list[tuple[str, Path]]:
-        return sorted(
-            (p.relative_to(root.parent).as_posix(), p)
-            for p in root.rglob(pattern)
-            if p.is_file() and "__pycache__" not in p.parts
-        )
-
-    files = sources(Path(ballbeam_env.__file__).resolve().parent, "*.py")
-    assets = importlib.resources.files("ballbeam_env.assets")
-    files += sorted(
-        (f"ballbeam_env/assets/{p.name}", Path(str(p)))
-        for p in assets.iterdir()
-        if str(p).endswith(".xml")
-    )
-    files += sources(Path(controllers.__file__).resolve().parent, "*")
-    digest = hashlib.sha256()
-    for name, path in files:
-        digest.update(name.encode())
-        digest.update(path.read_bytes())
-    return digest.hexdigest()[:16]
 
 
 def _labels(controllers: Sequence[str]) -> dict[str, str]:

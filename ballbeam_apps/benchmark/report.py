@@ -234,6 +234,8 @@ def summary_text(results: dict[str, Any], out: Path) -> str:
                 f"({fmt(c['cost_fraction'] * 100, 0)} % of its IAE)"
             )
     meta = results["meta"]
+    if meta.get("episodes_resimulated"):
+        lines.append(f"  {meta['episodes_resimulated']} damaged cached episode(s) simulated again")
     lines.append(
         f"  wall time {meta['wall_s']:.1f} s; table {out / 'benchmark.md'}, "
         f"plots {out / 'plots'}, "

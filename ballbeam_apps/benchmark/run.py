@@ -20,13 +20,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from ballbeam_apps.benchmark.cache import cache_path, load_recording, read_recording
 from ballbeam_apps.benchmark.config import BenchmarkConfig, BenchmarkError
 from ballbeam_apps.benchmark.episodes import (
     Episode,
     Row,
-    cache_path,
     episode_job,
-    load_recording,
     make_env,
     plan_episodes,
     worker_init,
@@ -228,11 +227,13 @@ def _run(config: BenchmarkConfig, argv: Sequence[str] | None) -> dict[str, Any]:
         remove_stale_temps(out / sub for sub in OUT_FOLDERS)
         _preflight(config)
         episodes, rows = plan_episodes(config)
+        # A cached file that is not a whole recording of its episode is simulated again.
         todo = [
             ep
             for key, ep in episodes.items()
-            if config.force or load_recording(cache_path(cache_dir, key)) is None
+            if config.force or load_recording(cache_path(cache_dir, key), ep) is None
         ]
+        damaged = 0 if config.force else sum(cache_path(cache_dir, ep.key).is_file() for ep in todo)
         # Episodes the videos need first, so that rendering can start early.
         todo.sort(key=lambda ep: (not (SCENARIOS[ep.scenario].video and ep.seed == 0), ep.scenario))
         jobs_video = plan_videos(config, rows, cache_dir) if config.video else []
@@ -240,7 +241,9 @@ def _run(config: BenchmarkConfig, argv: Sequence[str] | None) -> dict[str, Any]:
         cached = len(episodes) - len(todo)
         if config.progress:
             print(
-                f"ballbeam bench: {len(episodes)} episodes ({cached} cached, {len(todo)} to run), "
+                f"ballbeam bench: {len(episodes)} episodes ({cached} cached, {len(todo)} to run"
+                + (f", {damaged} of them damaged in the cache" if damaged else "")
+                + "), "
                 f"{len(pending_videos)} video set(s), {config.jobs} job(s) -> {out}",
                 file=sys.stderr,
             )
@@ -253,6 +256,7 @@ def _run(config: BenchmarkConfig, argv: Sequence[str] | None) -> dict[str, Any]:
             "wall_s": wall,
             "episodes_run": len(todo),
             "episodes_cached": cached,
+            "episodes_resimulated": damaged,
             "config": json_safe(
                 {
                     **dataclasses.asdict(config),
@@ -407,9 +411,7 @@ def _write_outputs(
             plots.append(str(path))
             continue
         first = {r.label: r.keys[0] for r in rows if r.scenario == name}
-        recordings = {
-            label: load_recording(cache_path(cache_dir, key)) for label, key in first.items()
-        }
+        recordings = {label: read_recording(cache_dir, key) for label, key in first.items()}
         plot_scenario(path, scenario, recordings, scenario.theory)
         plots.append(str(path))
     results["plots"] = plots

@@ -14,8 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from ballbeam_apps.benchmark.config import BenchmarkConfig, BenchmarkError
-from ballbeam_apps.benchmark.episodes import Row, cache_path, load_recording
+from ballbeam_apps.benchmark.cache import read_recording
+from ballbeam_apps.benchmark.config import BenchmarkConfig
+from ballbeam_apps.benchmark.episodes import Row
 from ballbeam_apps.benchmark.scenarios import COMPOUND_VARIANTS, SCENARIOS, Scenario
 
 __all__ = [
@@ -303,9 +304,7 @@ def score(config: BenchmarkConfig, rows: list[Row], cache_dir: Path) -> dict[str
         scenario = SCENARIOS[row.scenario]
         per_episode = []
         for key in row.keys:
-            recording = load_recording(cache_path(cache_dir, key))
-            if recording is None:
-                raise BenchmarkError(f"episode {key} is missing from the cache after running")
+            recording = read_recording(cache_dir, key)
             if (row.scenario, key) not in scored:
                 scored[(row.scenario, key)] = episode_metrics(
                     recording["arrays"], scenario, recording["meta"]
@@ -345,7 +344,7 @@ def score(config: BenchmarkConfig, rows: list[Row], cache_dir: Path) -> dict[str
         first = next(r for r in rows if r.scenario == name)
         per_episode = []
         for key in first.keys:
-            arrays = load_recording(cache_path(cache_dir, key))["arrays"]
+            arrays = read_recording(cache_dir, key)["arrays"]
             theory_x = theory_response(arrays["t"], arrays["x_ref"])
             clean = {k: v for k, v in arrays.items() if k in ("t", "x_ref")}
             metrics, _ = episode_metrics({**clean, "x": theory_x}, scenario)

@@ -14,8 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ballbeam_apps.benchmark.cache import cache_path, load_recording
 from ballbeam_apps.benchmark.config import DT, BenchmarkConfig, BenchmarkError
-from ballbeam_apps.benchmark.episodes import Row, cache_path, canonical, load_recording
+from ballbeam_apps.benchmark.episodes import Row, canonical
 from ballbeam_apps.benchmark.scenarios import SCENARIOS
 from ballbeam_apps.files import atomic_write
 
