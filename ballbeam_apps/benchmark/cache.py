@@ -53,8 +53,18 @@ RECORDING_SOURCES = ("ballbeam_apps/controller_specs.py", "ballbeam_apps/benchma
 """The applications' files that make a recording (the controller from its spec; the env, the
 episode loop and the tap). The rest of the benchmark (scoring, tables, plots, videos, this
 cache) works on recordings and is not hashed."""
-_UNREADABLE = (OSError, ValueError, KeyError, EOFError, TypeError, zipfile.BadZipFile, zlib.error)
-"""What reading a damaged ``.npz`` raises (json's decode error is a ValueError)."""
+_UNREADABLE = (
+    OSError,
+    ValueError,
+    KeyError,
+    EOFError,
+    TypeError,
+    MemoryError,
+    zipfile.BadZipFile,
+    zlib.error,
+)
+"""What reading a damaged ``.npz`` raises (json's decode error is a ValueError; a damaged
+header can claim an array too large to allocate)."""
 
 
 def cache_path(cache_dir: Path, key: str) -> Path:
@@ -100,11 +110,12 @@ def read_recording(cache_dir: Path, key: str) -> dict[str, Any]:
 
 
 @functools.lru_cache(maxsize=4)
-def _nq(preset: str) -> int:
-    from ballbeam_env.params import bench_params
+def _nq(preset: str) -> int | None:
+    """The bench ``preset``'s ``nq`` (the columns of ``qpos``), None for no known bench."""
+    from ballbeam_env.params import PRESETS
     from ballbeam_env.physics import load_model
 
-    return int(load_model(bench_params(preset)).nq)
+    return int(load_model(PRESETS[preset]).nq) if preset in PRESETS else None
 
 
 def recording_problem(
@@ -145,9 +156,10 @@ def recording_problem(
     shapes = {name: ((steps + 1,), np.float64) for name in SAMPLES}
     env_config = meta.get("env_config")
     preset = env_config.get("preset", "ufpa") if isinstance(env_config, dict) else None
-    if preset not in ("ufpa", "quanser"):
+    nq = _nq(preset) if isinstance(preset, str) else None
+    if nq is None:
         return "its meta has no bench configuration"
-    shapes["qpos"] = ((steps + 1, _nq(preset)), np.float32)
+    shapes["qpos"] = ((steps + 1, nq), np.float32)
     shapes.update({name: ((steps,), np.float32) for name in PER_STEP})
     for name, (shape, dtype) in shapes.items():
         a = arrays[name]
