@@ -203,7 +203,13 @@ def test_the_code_hash_covers_every_source_of_a_recording() -> None:
     assert {n for n in env_sources if "__pycache__" not in n} <= names
     assert any(n.startswith("ballbeam_env/sensors/") for n in names)
     assert any(n.startswith("ballbeam_env/rendering/") for n in names)
-    assets = {f"ballbeam_env/assets/{m}" for m in ("ballbeam.xml", "scene.xml", "quanser_bb01.xml")}
+    asset_dir = benchmark_cache._package_dirs()["ballbeam_env/assets"]
+    assets = {
+        f"ballbeam_env/assets/{p.name}"
+        for p in asset_dir.iterdir()
+        if p.is_file() and p.suffix not in (".md", ".pyc")
+    }
+    assert "ballbeam_env/assets/ballbeam.xml" in assets
     assert assets <= names
     ctl_root = Path(controllers.__file__).parent
     ctl_files = {
