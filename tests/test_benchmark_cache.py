@@ -203,7 +203,7 @@ def test_the_code_hash_covers_every_source_of_a_recording() -> None:
     assert {n for n in env_sources if "__pycache__" not in n} <= names
     assert any(n.startswith("ballbeam_env/sensors/") for n in names)
     assert any(n.startswith("ballbeam_env/rendering/") for n in names)
-    asset_dir = benchmark_cache._package_dirs()["ballbeam_env/assets"]
+    asset_dir = benchmark_cache.source_dirs()["ballbeam_env/assets"]
     assets = {
         f"ballbeam_env/assets/{p.name}"
         for p in asset_dir.iterdir()
@@ -230,7 +230,7 @@ def copies(tmp_path: Path) -> dict[str, Path]:
     ignore = shutil.ignore_patterns("__pycache__")
     return {
         name: Path(shutil.copytree(path, tmp_path / name.replace("/", "_"), ignore=ignore))
-        for name, path in benchmark_cache._package_dirs().items()
+        for name, path in benchmark_cache.source_dirs().items()
     }
 
 
@@ -265,6 +265,17 @@ def test_editing_a_source_of_a_recording_changes_every_key(copies: dict[str, Pat
     assert benchmark_cache.code_version(copies) != installed
     new_module.unlink()
     assert benchmark_cache.code_version(copies) == installed
+
+
+def test_upgrading_a_library_changes_the_code_hash(monkeypatch: pytest.MonkeyPatch) -> None:
+    installed = benchmark_cache.code_version()
+    real = benchmark_cache.versions
+
+    def upgraded(names: Any) -> dict[str, str]:
+        return {**real(names), "mujoco": "99.0.0"}
+
+    monkeypatch.setattr(benchmark_cache, "versions", upgraded)
+    assert benchmark_cache.code_version() != installed
 
 
 def test_editing_the_benchmarks_scoring_keeps_the_cache(copies: dict[str, Path]) -> None:

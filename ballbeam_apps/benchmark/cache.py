@@ -23,13 +23,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ballbeam_apps.benchmark.config import DT, BenchmarkError
-from ballbeam_apps.files import atomic_write
+from ballbeam_apps.files import atomic_write, versions
 
 if TYPE_CHECKING:
     from ballbeam_apps.benchmark.episodes import Episode
 
 __all__ = [
     "FORMAT",
+    "LIBRARIES",
     "RECORDED",
     "RECORDING_SOURCES",
     "cache_path",
@@ -39,6 +40,7 @@ __all__ = [
     "read_recording",
     "recording_problem",
     "save_recording",
+    "source_dirs",
 ]
 
 FORMAT = 2
@@ -53,6 +55,8 @@ RECORDING_SOURCES = ("ballbeam_apps/controller_specs.py", "ballbeam_apps/benchma
 """The applications' files that make a recording (the controller from its spec; the env, the
 episode loop and the tap). The rest of the benchmark (scoring, tables, plots, videos, this
 cache) works on recordings and is not hashed."""
+LIBRARIES = ("mujoco", "numpy", "numba", "scipy", "control", "gymnasium", "torch")
+"""The libraries a recording is computed with: their versions (and Python's) are hashed too."""
 _UNREADABLE = (
     OSError,
     ValueError,
@@ -185,7 +189,8 @@ def recording_problem(
 # --- the code a recording depends on ------------------------------------------------------------
 
 
-def _package_dirs() -> dict[str, Path]:
+def source_dirs() -> dict[str, Path]:
+    """The installed folders of the packages :func:`code_files` reads."""
     import ballbeam_apps
     import ballbeam_env
     import controllers
@@ -213,7 +218,7 @@ def code_files(packages: Mapping[str, Path] | None = None) -> dict[str, Path]:
         The folders of ``ballbeam_env``, ``ballbeam_env/assets``, ``controllers`` and
         ``ballbeam_apps`` (default: the installed packages'; a test passes copies).
     """
-    dirs = dict(packages) if packages is not None else _package_dirs()
+    dirs = dict(packages) if packages is not None else source_dirs()
     files: dict[str, Path] = {}
 
     def add(prefix: str, pattern: str, keep: Any = lambda p: True) -> None:
@@ -231,12 +236,13 @@ def code_files(packages: Mapping[str, Path] | None = None) -> dict[str, Path]:
 
 
 def code_version(packages: Mapping[str, Path] | None = None) -> str:
-    """Hash of the names and bytes of :func:`code_files` (part of every episode's key).
+    """Hash of the names and bytes of :func:`code_files` and the versions of :data:`LIBRARIES`.
 
-    Editing any of them invalidates the cached episodes; editing the benchmark's scoring,
-    tables, plots or videos does not: they work on the recordings.
+    Part of every episode's key: editing any of the files (or upgrading a library)
+    invalidates the cached episodes; editing the benchmark's scoring, tables, plots or videos
+    does not: they work on the recordings.
     """
-    digest = hashlib.sha256()
+    digest = hashlib.sha256(json.dumps(versions(LIBRARIES), sort_keys=True).encode())
     for name, path in code_files(packages).items():
         data = path.read_bytes()
         digest.update(f"{name}\0{len(data)}\0".encode())
