@@ -108,7 +108,13 @@ DAMAGES: dict[str, Callable[[Path], None]] = {
     "inf in x_sensed": _set("x_sensed", 5, np.inf),
     "time jumps": _set("t", 30, 99.0),
     "tap outside": _rewrite(lambda a, m: m.update(tap_index=10_000)),
+    "duration infinite": _rewrite(lambda a, m: m.update(duration=float("inf"))),
+    "wall time a text": _rewrite(lambda a, m: m.update(wall_s="fast")),
 }
+
+
+OTHER_EPISODE = ("meta of another seed", "meta of another bench")
+"""Damages that leave a whole recording of the key, only not of the episode planned."""
 
 
 def _write_raw_meta(path: Path, meta: str) -> None:
@@ -139,6 +145,8 @@ def test_a_damaged_cached_recording_is_simulated_again(
     DAMAGES[damage](path)
     (episode,) = plan_episodes(BenchmarkConfig(**SMALL))[0].values()
     assert benchmark_cache.load_recording(path, episode) is None
+    # Without the episode (the videos', the scoring's reads) only its key is known.
+    assert (benchmark_cache.load_recording(path) is None) == (damage not in OTHER_EPISODE)
     again = run_benchmark(BenchmarkConfig(out=out, **SMALL))
     assert again["meta"]["episodes_run"] == 1
     assert again["meta"]["episodes_resimulated"] == 1

@@ -122,6 +122,11 @@ def _nq(preset: str) -> int | None:
     return int(load_model(PRESETS[preset]).nq) if preset in PRESETS else None
 
 
+def _real(value: Any) -> bool:
+    """A finite JSON number (not a bool)."""
+    return type(value) in (int, float) and math.isfinite(value)
+
+
 def recording_problem(
     recording: dict[str, Any], key: str, episode: Episode | None = None
 ) -> str | None:
@@ -145,7 +150,7 @@ def recording_problem(
         if found != expected:
             return "its meta describes another episode"
     steps, duration = meta.get("steps"), meta.get("duration")
-    if type(steps) is not int or not isinstance(duration, (int, float)):
+    if type(steps) is not int or not _real(duration) or duration < 0:
         return "its meta has no steps or duration"
     planned = int(round(duration / DT))
     stopped = meta.get("termination") is not None or meta.get("truncation") is not None
@@ -181,7 +186,7 @@ def recording_problem(
     t = arrays["t"]
     if steps and not np.allclose(np.diff(t), DT, rtol=0.0, atol=1e-6):
         return "t does not advance by one control period a step"
-    if not math.isfinite(float(meta.get("wall_s", math.nan))):
+    if not _real(meta.get("wall_s")):
         return "its meta has no wall time"
     return None
 
