@@ -246,6 +246,8 @@ def summary_text(results: dict[str, Any], out: Path) -> str:
     for label, costs in results["flaw_costs"].items():
         lines.append(f"  {label}: {flaw_verdict(costs)}")
     meta = results["meta"]
+    if meta.get("episodes_resimulated"):
+        lines.append(f"  {meta['episodes_resimulated']} damaged cached episode(s) simulated again")
     lines.append(
         f"  wall time {meta['wall_s']:.1f} s ({meta['episodes_run']} episodes simulated, "
         f"{meta['episodes_cached']} cached; {_simulation_time(meta)}); "
