@@ -179,7 +179,14 @@ def _validate(config: BenchmarkConfig) -> None:
 
 
 def _preflight(config: BenchmarkConfig) -> None:
-    """Build each controller once on the nominal bench: a broken one fails here, not mid-run."""
+    """Check what the run needs before simulating anything: OpenGL for the videos, and each
+    controller built once on the nominal bench (a broken one fails here, not mid-run)."""
+    if config.video:
+        from ballbeam_env.rendering import gl_problem
+
+        problem = gl_problem()
+        if problem is not None:
+            raise BenchmarkError(f"{problem}; or run with --no-video")
     for spec in config.controllers:
         env_config = {"reference": "square", "reset_noise_scale": 0.0}
         env_config.update(controller_env_overrides(spec))

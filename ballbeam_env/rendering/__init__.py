@@ -24,12 +24,13 @@ See ``docs/rendering.md`` for the measured frame rates and the settings that mat
 from __future__ import annotations
 
 from ballbeam_env.rendering.frames import MARKER_SITE, FrameRenderer
-from ballbeam_env.rendering.gl import RenderingUnavailableError, configure_gl
+from ballbeam_env.rendering.gl import RenderingUnavailableError, configure_gl, gl_problem
 from ballbeam_env.rendering.overlays import draw_text, format_overlay, overlay_info, side_by_side
 from ballbeam_env.rendering.video import X264_PRESETS, VideoWriter, record_video
 
 __all__ = [
     "configure_gl",
+    "gl_problem",
     "RenderingUnavailableError",
     "FrameRenderer",
     "draw_text",

@@ -11,7 +11,13 @@ import os
 import sys
 import warnings
 
-__all__ = ["RenderingUnavailableError", "check_frame_size", "configure_gl", "max_frame_size"]
+__all__ = [
+    "RenderingUnavailableError",
+    "check_frame_size",
+    "configure_gl",
+    "gl_problem",
+    "max_frame_size",
+]
 
 _INSTALL_HINT = (
     "Headless rendering needs OSMesa (software OpenGL): `apt-get install -y libosmesa6` and "
@@ -113,6 +119,40 @@ def _gl_diagnosis(exc: BaseException) -> str:
         f"{exc}). Environment: {env}; MuJoCo's bound backend: {bound!r}.{mismatch} "
         f"{_INSTALL_HINT}"
     )
+
+
+def gl_problem() -> str | None:
+    """None if an offscreen OpenGL context can be made here, else one line saying how to fix it.
+
+    For a check before any work (``ballbeam bench`` makes it before simulating): a 1 × 1
+    renderer of MuJoCo's bound backend is made and closed (tens of ms).
+    """
+    try:
+        import mujoco
+
+        from ballbeam_env.callbacks import callbacks_suspended
+
+        with callbacks_suspended():
+            model = mujoco.MjModel.from_xml_string("<mujoco/>")
+        # A whole renderer: a context alone can be made without a working GL (GLFW without a
+        # display makes one; loading GL into it is what fails). GLFW's own warnings are the
+        # failure's, said once below.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            mujoco.Renderer(model, 1, 1).close()
+    except Exception as exc:  # noqa: BLE001 - any failure means no rendering here
+        backend = os.environ.get("MUJOCO_GL", "").strip().lower() or "glfw"
+        cause = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+        if backend == "osmesa":
+            fix = "install OSMesa (`apt-get install -y libosmesa6`)"
+        elif backend == "glfw":
+            fix = "set MUJOCO_GL=osmesa (headless) or run under a display"
+        else:
+            fix = f"make MUJOCO_GL={backend} work, or set MUJOCO_GL=osmesa with OSMesa installed"
+        return (
+            f"no OpenGL context for offscreen rendering with MUJOCO_GL={backend} ({cause}); {fix}"
+        )
+    return None
 
 
 # --- the largest frame -------------------------------------------------------------------
