@@ -124,14 +124,17 @@ print(json.dumps(out))
 
 
 @pytest.fixture(scope="module")
-def scenarios() -> dict[str, dict]:
+def scenarios(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
     """The user's model and callback in a process without ballbeam ("alone") and beside two
     envs, the callback installed before they are made (Python or native), or after."""
     modes = ("alone", "before", "after", "native")
     env = dict(os.environ)
+    # A neutral folder: the checkout must not shadow the installed package.
+    neutral = tmp_path_factory.mktemp("neutral")
     procs = {
         mode: subprocess.Popen(
             [sys.executable, "-c", _SCENARIO, mode],
+            cwd=neutral,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,

@@ -31,13 +31,13 @@ def test_available_controllers_are_the_shipped_ones_sorted() -> None:
         assert module in sys.modules
 
 
-def test_importing_the_registry_imports_no_controller_module() -> None:
+def test_importing_the_registry_imports_no_controller_module(tmp_path: Path) -> None:
     code = (
         "import sys, controllers, controllers.base; "
         "print(sorted(m for m in sys.modules if m.startswith('controllers')))"
     )
     out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=tmp_path
     ).stdout
     assert out.strip() == "['controllers', 'controllers.base']"
 
