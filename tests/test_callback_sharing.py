@@ -12,6 +12,7 @@ import os
 import pickle
 import subprocess
 import sys
+import threading
 import warnings
 
 import gymnasium as gym
@@ -373,17 +374,34 @@ def test_mujoco_rollout_threads_carry_the_servo() -> None:
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     start = np.empty(mujoco.mj_stateSize(physics.model, spec))
     mujoco.mj_getState(physics.model, physics.data, start, spec)
-    datas = [copy.copy(physics.data) for _ in range(2)]
-    warmstart = np.tile(physics.data.qacc_warmstart, (2, 1))
-    states, _ = rollout.rollout(
-        physics.model, datas, np.tile(start, (2, 1)), nstep=200, initial_warmstart=warmstart
-    )
+    warmstart = physics.data.qacc_warmstart[None, :].copy()
+    # Two rollouts at once, each on its own copy of the data, from two threads (rollout
+    # releases the GIL). One rollout call per data: within one call rollout may hand two
+    # initial states to the same data, whose userdata then goes on from the first (docs/env.md).
+    results: dict[int, np.ndarray] = {}
+
+    def run(i: int) -> None:
+        states, _ = rollout.rollout(
+            physics.model,
+            [copy.copy(physics.data)],
+            start[None, :],
+            nstep=200,
+            initial_warmstart=warmstart,
+        )
+        results[i] = states[0, -1]
+
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(2)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(timeout=120)
     physics.advance(0.4)
     final = np.empty_like(start)
     mujoco.mj_getState(physics.model, physics.data, final, spec)
     # Each thread's copy ran the servo exactly as the bench did.
-    assert np.array_equal(states[0, -1], final)
-    assert np.array_equal(states[1, -1], final)
+    assert sorted(results) == [0, 1]
+    assert np.array_equal(results[0], final)
+    assert np.array_equal(results[1], final)
     assert abs(_shaft_error_deg(physics, 10.0)) < 1.0
 
 
