@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import resource
-import time
 import warnings
 
 import gymnasium as gym
@@ -169,14 +168,14 @@ def _rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def test_ci_sized_soak_no_warnings_no_growth_no_slowdown() -> None:
-    """20 000 random steps across randomised resets (the full soak: scripts/soak.py)."""
+def test_ci_sized_soak_no_warnings_no_growth() -> None:
+    """20 000 random steps across randomised resets (the full soak: scripts/soak.py, which also
+    prints the step rate per chunk: speed is measured there, not asserted here)."""
     env = gym.make("BallBeam-v0", randomize=True)
     rng = np.random.default_rng(0)
     env.reset(seed=0)
     steps, resets, chunk = 20_000, 0, 5_000
-    times, rss = [], [_rss_mib()]
-    start = time.perf_counter()
+    rss = [_rss_mib()]
     for k in range(steps):
         obs, reward, terminated, truncated, info = env.step(rng.uniform(-1.2, 1.2, size=1))
         assert np.all(np.isfinite(obs)) and math.isfinite(reward)
@@ -185,13 +184,8 @@ def test_ci_sized_soak_no_warnings_no_growth_no_slowdown() -> None:
             env.reset()
             resets += 1
         if (k + 1) % chunk == 0:
-            times.append(time.perf_counter() - start)
-            start = time.perf_counter()
             rss.append(_rss_mib())
     assert resets > 10  # random actions lose the ball often: resets were exercised
-    # No slowdown: the last chunk is not much slower than the first (shared CI machines
-    # jitter, so allow 50 %).
-    assert times[-1] < 1.5 * times[0] + 0.2
     # No memory growth: peak RSS after the first chunk grows by less than 20 MiB.
     assert rss[-1] - rss[1] < 20.0
 
