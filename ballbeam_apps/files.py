@@ -12,12 +12,12 @@ import functools
 import hashlib
 import importlib.metadata
 import os
-import re
 import sys
-import uuid
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import IO, Any
+
+from ballbeam_env.tempfiles import TEMP_PATTERN, temp_name
 
 __all__ = [
     "TEMP_PATTERN",
@@ -28,15 +28,6 @@ __all__ = [
     "file_hash",
     "versions",
 ]
-
-TEMP_PATTERN = re.compile(r"^\..+\.[0-9a-f]{12}\.tmp$")
-"""Names of the temporary files of :func:`atomic_write`: ``.<name>.<12 hex>.tmp``."""
-
-
-def _temp_name(path: Path) -> Path:
-    # Hidden, in the target's directory (same file system, so the rename is atomic), and
-    # recognisable for the clean-up of a killed run.
-    return path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
 
 
 @contextlib.contextmanager
@@ -64,7 +55,7 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w", **open_kwargs: A
     if mode not in ("w", "wb"):
         raise ValueError(f"mode={mode!r}; allowed: 'w', 'wb'")
     target = Path(path)
-    tmp = _temp_name(target)
+    tmp = temp_name(target)
     if mode == "w":
         open_kwargs.setdefault("encoding", "utf-8")
     try:
@@ -87,7 +78,7 @@ def save_atomic(save: Callable[[str], None], path: str | os.PathLike[str]) -> No
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _temp_name(target)
+    tmp = temp_name(target)
     try:
         save(str(tmp))
         os.replace(tmp, target)

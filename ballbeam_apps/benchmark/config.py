@@ -6,6 +6,7 @@ import dataclasses
 from pathlib import Path
 
 from ballbeam_apps.benchmark.scenarios import DEFAULT_SCENARIOS, SCENARIOS
+from ballbeam_env.params import bench_params
 
 __all__ = ["BenchmarkConfig", "BenchmarkError", "DEFAULT_CONTROLLERS", "DT"]
 
@@ -13,7 +14,7 @@ DEFAULT_CONTROLLERS = ("pd", "ppo", "lqr_fast")
 """The default comparison: the firmware of Côrte Real (2021), the shipped policy, and the most
 accurate classical controller (the LQR of Nascimento (2021) tracking a reference model); the
 first two make the side-by-side video."""
-DT = 0.02
+DT = bench_params("ufpa").control_period
 """s: the environment's control period (one PWM frame)."""
 
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from ballbeam_apps.training.config import ENV_ID
 from ballbeam_env.metrics import control_effort, reference_steps, step_metrics
+from ballbeam_env.params import bench_params
 from ballbeam_env.rollout import run_episode
 
 __all__ = [
@@ -37,7 +38,7 @@ __all__ = [
     "selection_cases",
 ]
 
-DT = 0.02
+DT = bench_params("ufpa").control_period
 """The environment's control period, s."""
 
 

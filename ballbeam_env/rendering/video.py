@@ -11,7 +11,6 @@ import math
 import os
 import subprocess
 import tempfile
-import uuid
 import weakref
 from collections.abc import Iterable
 from fractions import Fraction
@@ -21,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from ballbeam_env.rendering.overlays import _check_frame
+from ballbeam_env.tempfiles import temp_name
 
 __all__ = ["X264_PRESETS", "VideoWriter", "record_video"]
 
@@ -155,7 +155,7 @@ class VideoWriter:
         self._frames = 0
         self._closed = False
         self._finished = False  # closed successfully: the video is at self._path
-        tmp = directory / f".{target.name}.{uuid.uuid4().hex[:12]}.tmp"
+        tmp = temp_name(directory / target.name)
         self._enc = _Encoding(tmp)
         self._finalizer = weakref.finalize(self, self._enc.abort)
 
