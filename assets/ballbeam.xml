@@ -71,10 +71,23 @@
               reflectance="0"/>
     <material name="steel" rgba="0.55 0.56 0.58 1" specular="0.6" shininess="0.8"
               reflectance="0"/>
+    <!-- Colours for the pictures (docs/rendering.md says why): the ball amber, the one warm
+         colour of the scene; the reference red; the chassis a mid grey so that the black servo
+         and the dark sensors read against it; the servo's horn and coupling anodised blue. -->
+    <material name="ball_paint" rgba="1.00 0.70 0.05 1" specular="0.5" shininess="0.6"
+              reflectance="0"/>
     <material name="steel_plate" rgba="0.30 0.32 0.36 1" reflectance="0"/>
+    <material name="chassis_paint" rgba="0.52 0.55 0.60 1" specular="0.2" reflectance="0"/>
+    <material name="zinc" rgba="0.66 0.67 0.66 1" specular="0.4" reflectance="0"/>
     <material name="servo_case" rgba="0.08 0.08 0.09 1" reflectance="0"/>
+    <material name="servo_label" rgba="0.85 0.86 0.88 1" reflectance="0"/>
+    <material name="anodised_blue" rgba="0.10 0.35 0.90 1" specular="0.5" shininess="0.5"
+              reflectance="0"/>
     <material name="sensor_case" rgba="0.12 0.12 0.14 1" reflectance="0"/>
     <material name="sensor_lens" rgba="0.25 0.05 0.05 1" reflectance="0"/>
+    <material name="sensor_window" rgba="0.02 0.02 0.03 1" specular="0.9" shininess="0.9"
+              reflectance="0"/>
+    <material name="connector" rgba="0.92 0.90 0.84 1" reflectance="0"/>
     <material name="marker" rgba="0.95 0.15 0.15 1" reflectance="0"/>
     <!-- One chassis plate (Côrte Real (2021) §2.2.1): isosceles triangle, base and height 250 mm,
          3/16". Vertices relative to the hinge axis, which sits 200 mm above the table. -->
@@ -88,11 +101,17 @@
       <!-- Static: two steel plates held 55 mm apart by spacers (Table 1 items 1-2), the servo
            on its bracket behind the rear plate (items 6-7). Visual only. -->
       <geom name="chassis_plate_front" class="visual" type="mesh" mesh="chassis_plate"
-            pos="0 0.0300 0" material="steel_plate"/>
+            pos="0 0.0300 0" material="chassis_paint"/>
       <geom name="chassis_plate_rear" class="visual" type="mesh" mesh="chassis_plate"
-            pos="0 -0.0300 0" material="steel_plate"/>
+            pos="0 -0.0300 0" material="chassis_paint"/>
       <geom name="servo_case" class="visual" type="box" size="0.0200 0.0190 0.0100"
             pos="0 -0.0560 -0.0060" material="servo_case"/>
+      <!-- Visual details that make the servo read as one: its mounting ears (54 mm across)
+           and a light label on the face toward the front camera. -->
+      <geom name="servo_ears" class="visual" type="box" size="0.0270 0.0012 0.0100"
+            pos="0 -0.0440 -0.0060" material="servo_case"/>
+      <geom name="servo_label" class="visual" type="box" size="0.0150 0.0004 0.0060"
+            pos="0 -0.0752 -0.0060" material="servo_label"/>
       <geom name="bearing_front" class="visual" type="cylinder" size="0.0110 0.0040"
             pos="0 0.0300 0" zaxis="0 1 0" material="steel"/>
       <geom name="bearing_rear" class="visual" type="cylinder" size="0.0110 0.0040"
@@ -124,18 +143,18 @@
         <geom name="shaft" class="visual" type="cylinder" size="0.0050 0.0500" zaxis="0 1 0"
               material="steel"/>
         <geom name="centre_bracket" type="box" size="0.0250 0.0080 0.0070" pos="0 0 0.0080"
-              mass="0.040" material="steel_plate"/>
+              mass="0.040" material="zinc"/>
 
         <!-- Sensor brackets: steel angle 2 x 15.5 x 60 x 60 mm (Table 1 item 28), one leg under
              the channel's end, one standing behind the sensor. -->
         <geom name="bracket_left_base" type="box" size="0.0300 0.00775 0.0010"
-              pos="-0.2905 0 0.0140" mass="0.0145" material="steel_plate"/>
+              pos="-0.2905 0 0.0140" mass="0.0145" material="zinc"/>
         <geom name="bracket_left_upright" type="box" size="0.0010 0.00775 0.0300"
-              pos="-0.3195 0 0.0430" mass="0.0145" material="steel_plate"/>
+              pos="-0.3195 0 0.0430" mass="0.0145" material="zinc"/>
         <geom name="bracket_right_base" type="box" size="0.0300 0.00775 0.0010"
-              pos="0.2905 0 0.0140" mass="0.0145" material="steel_plate"/>
+              pos="0.2905 0 0.0140" mass="0.0145" material="zinc"/>
         <geom name="bracket_right_upright" type="box" size="0.0010 0.00775 0.0300"
-              pos="0.3195 0 0.0430" mass="0.0145" material="steel_plate"/>
+              pos="0.3195 0 0.0430" mass="0.0145" material="zinc"/>
 
         <!-- Sharp GP2Y0A21YK0F bodies, 13.5 mm deep, 29.5 x 13 mm face (datasheet), faces at
              x = +-305 mm at the ball's centre height, facing inward. They are the end stops. -->
@@ -147,12 +166,30 @@
               pos="-0.3045 0 0.0529204619" zaxis="1 0 0" material="sensor_lens"/>
         <geom name="sensor_right_lens" class="visual" type="cylinder" size="0.0040 0.0005"
               pos="0.3045 0 0.0529204619" zaxis="-1 0 0" material="sensor_lens"/>
+        <!-- What makes a Sharp GP2Y0A21 recognisable: two round windows side by side (emitter,
+             detector), the mounting tabs and the white connector at the back. -->
+        <geom name="sensor_left_window_a" class="visual" type="cylinder" size="0.0045 0.0006"
+              pos="-0.3044 -0.0075 0.0529204619" zaxis="1 0 0" material="sensor_window"/>
+        <geom name="sensor_left_window_b" class="visual" type="cylinder" size="0.0045 0.0006"
+              pos="-0.3044 0.0075 0.0529204619" zaxis="1 0 0" material="sensor_window"/>
+        <geom name="sensor_right_window_a" class="visual" type="cylinder" size="0.0045 0.0006"
+              pos="0.3044 -0.0075 0.0529204619" zaxis="-1 0 0" material="sensor_window"/>
+        <geom name="sensor_right_window_b" class="visual" type="cylinder" size="0.0045 0.0006"
+              pos="0.3044 0.0075 0.0529204619" zaxis="-1 0 0" material="sensor_window"/>
+        <geom name="sensor_left_tabs" class="visual" type="box" size="0.0008 0.0222 0.0040"
+              pos="-0.3170 0 0.0529204619" material="sensor_case"/>
+        <geom name="sensor_right_tabs" class="visual" type="box" size="0.0008 0.0222 0.0040"
+              pos="0.3170 0 0.0529204619" material="sensor_case"/>
+        <geom name="sensor_left_connector" class="visual" type="box" size="0.0030 0.0060 0.0025"
+              pos="-0.3215 0 0.0640" material="connector"/>
+        <geom name="sensor_right_connector" class="visual" type="box" size="0.0030 0.0060 0.0025"
+              pos="0.3215 0 0.0640" material="connector"/>
         <site name="sensor_left_face" pos="-0.3050 0 0.0529204619" zaxis="1 0 0"/>
         <site name="sensor_right_face" pos="0.3050 0 0.0529204619" zaxis="-1 0 0"/>
 
         <!-- Reference marker: the environment moves it along the beam to show x_ref. -->
         <site name="reference_marker" type="box" size="0.0020 0.0120 0.0010"
-              pos="0 0 0.0400" group="1" material="marker"/>
+              pos="0 0 0.0400" group="1" material="marker" rgba="0.95 0.15 0.15 1"/>
 
         <body name="horn">
           <!-- The servo's output gear, coupled to the beam through the gearbox play
@@ -161,6 +198,13 @@
           <joint name="gear_play" type="hinge" axis="0 1 0" range="-0.0296705973 0.0296705973"/>
           <geom name="servo_horn" type="cylinder" size="0.0120 0.0015" pos="0 -0.0450 0"
                 zaxis="0 1 0" mass="0.005" material="servo_case"/>
+          <!-- Visual: the horn's disc and arm between the servo's face and the chassis, where
+               the flange couples it to the shaft (the link to the beam). They turn with the
+               servo's output, so its angle shows. -->
+          <geom name="horn_disc" class="visual" type="cylinder" size="0.0110 0.0011"
+                pos="0 -0.0350 0" zaxis="0 1 0" material="anodised_blue"/>
+          <geom name="horn_arm" class="visual" type="box" size="0.0035 0.0011 0.0150"
+                pos="0 -0.0350 0.0120" material="anodised_blue"/>
         </body>
       </body>
     </body>
@@ -168,7 +212,7 @@
     <body name="ball" pos="0 0 0.2529204619" childclass="ballbeam">
       <!-- Solid steel ball, Ø 30 mm, 110 g (Côrte Real (2021) §2.2.4, §2.3.1.2.4). -->
       <freejoint name="ball_free"/>
-      <geom name="ball" class="ball" size="0.015" mass="0.110"/>
+      <geom name="ball" class="ball" size="0.015" mass="0.110" material="ball_paint"/>
       <site name="ball_center" pos="0 0 0"/>
     </body>
   </worldbody>

@@ -207,7 +207,7 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
     | `reference`         | `"random_steps"` | a name (`REFERENCE_NAMES`) or a callable t → m  |
     | `reference_kwargs`  | `None`           | amplitude, period, offset, value, hold_min/max  |
     | `randomize`         | `False`          | per-episode domain randomisation                |
-    | `render_mode`       | `None`           | `None` or `"rgb_array"` (offscreen, OSMesa)     |
+    | `render_mode`       | `None`           | `None`, `"rgb_array"` (offscreen) or `"human"`  |
     | `reset_noise_scale` | the preset's     | m, initial ball position half-range (0.15/0.12) |
     | `width`, `height`   | `640`, `480`     | rendered frame size, px                         |
     | `camera_name`       | `"front"`        | a camera of `assets/scene.xml`                  |
@@ -233,7 +233,7 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
       class with ``preset="quanser"``.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
 
     def __init__(
         self,
@@ -282,6 +282,10 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
         choice("obs_mode", obs_mode, OBS_MODES)
         if render_mode is not None:  # choice() matches strings only against strings
             choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
+        if render_mode == "human":  # a window needs a display: refused here, not at render
+            from ballbeam_env.rendering.viewer import check_display
+
+            check_display()
         flag("randomize", randomize)
         positive_int("width", width, "(pixels)")
         positive_int("height", height, "(pixels)")
@@ -351,6 +355,10 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
             height=int(height),
             camera_name=camera_name,
         )
+        if render_mode == "human":  # MuJoCo's viewer, in place of Gymnasium's (viewer.py)
+            from ballbeam_env.rendering.viewer import HumanViewer
+
+            self.mujoco_renderer = HumanViewer(self)
         self._last_action = 0.0
         self._action_clipped = 0
         self._x_ref = 0.0
@@ -470,6 +478,8 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
         if physics.has_warnings():
             truncated, info["truncation"] = True, "physics_warning"
             info["physics_warnings"] = physics.warnings()
+        if self.render_mode == "human":
+            self.render()
         return obs, reward, terminated, truncated, info
 
     def _simulate_frame(self) -> None:

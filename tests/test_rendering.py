@@ -106,11 +106,11 @@ def test_ball_seen_where_it_is(renderer: FrameRenderer, physics: BallBeamPhysics
     radius = _ball_radius_px(renderer, physics)
     assert 5 < radius < 40  # a 30 mm ball at about a metre: 9 px at 640 x 480
     assert_only_balls_changed(_changed(*frames), spots, radius, fraction=0.6)
-    # The left spot shows steel in the first frame: grey (no hue), neither black nor white.
+    # The left spot shows the ball's amber paint in the first frame: red high, blue low.
     col, row = spots[0]
     ball = frames[0][int(row) - 2 : int(row) + 3, int(col) - 2 : int(col) + 3].reshape(-1, 3)
-    assert np.all(np.ptp(ball.astype(int), axis=1) < 30)
-    assert 40 < ball.mean() < 250
+    ball = ball.astype(int)
+    assert np.all(ball[:, 0] > 180) and np.all(ball[:, 0] - ball[:, 2] > 120)
 
 
 def test_beam_in_the_middle_rows(renderer: FrameRenderer, physics: BallBeamPhysics) -> None:

@@ -146,13 +146,19 @@ def build_parser(prog: str = "ballbeam bench") -> argparse.ArgumentParser:
         type=_size_arg,
         default=(640, 480),
         metavar="WxH",
-        help="video frame size per panel (default 640x480)",
+        help="video frame size per panel, the strip chart below it excluded (default 640x480)",
     )
     parser.add_argument(
         "--video-preset",
         default="veryfast",
         metavar="P",
         help="x264 preset of the mp4s, ultrafast..veryslow (default veryfast)",
+    )
+    parser.add_argument(
+        "--video-strip",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="a strip chart of x(t) and x_ref(t) so far under each video panel (default: on)",
     )
     parser.add_argument(
         "--force", action="store_true", help="ignore the episode cache and recompute everything"
@@ -196,6 +202,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         video_fps=args.video_fps,
         video_size=args.video_size,
         video_preset=args.video_preset,
+        video_strip=args.video_strip,
         progress=args.progress,
         force=args.force,
     )

@@ -45,6 +45,8 @@ class BenchmarkConfig:
     video_size: tuple[int, int] = (640, 480)
     video_preset: str = "veryfast"
     """x264 speed preset of the mp4s (``ultrafast`` … ``veryslow``)."""
+    video_strip: bool = True
+    """A strip chart of x(t) and x_ref(t) so far under each video panel."""
     progress: bool = True
     force: bool = False
 

@@ -1,7 +1,8 @@
 """The benchmark's videos: the recorded runs rendered again offscreen, one mp4 each.
 
 One video per controller and a side-by-side of the first two, for the scenarios that ask for
-them (``Scenario.video``), with the reference marker and a time overlay.
+them (``Scenario.video``), with the reference marker, a time overlay and (``strip``, on by
+default) a strip chart of x(t) and x_ref(t) so far under each panel.
 """
 
 from __future__ import annotations
@@ -20,7 +21,10 @@ from ballbeam_apps.benchmark.episodes import Row, canonical
 from ballbeam_apps.benchmark.scenarios import SCENARIOS
 from ballbeam_apps.files import atomic_write
 
-__all__ = ["VideoJob", "plan_videos", "video_done", "video_job"]
+__all__ = ["STRIP_HEIGHT", "VideoJob", "plan_videos", "video_done", "video_job"]
+
+#: px: height of the strip chart under each panel (a 640 × 480 panel becomes 640 × 600).
+STRIP_HEIGHT = 120
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,6 +42,10 @@ class VideoJob:
     key: str
     preset: str = "veryfast"
     """x264 preset of the encoders (:class:`~ballbeam_env.rendering.VideoWriter`)."""
+    strip: bool = True
+    """A strip chart of x(t) and x_ref(t) so far under each panel (``--no-video-strip``)."""
+    duration: float = 40.0
+    """s: the strip's time axis (the scenario's episode duration)."""
 
 
 def _draw_reference(frame: np.ndarray, col: float, row: float, size: int = 9) -> None:
@@ -61,6 +69,7 @@ def video_job(job: VideoJob, marker_dir: str) -> list[str]:
 
     from ballbeam_env.physics import BallBeamPhysics
     from ballbeam_env.rendering import FrameRenderer, VideoWriter, overlay_info, side_by_side
+    from ballbeam_env.rendering.strip import StripChart, stack_strip
 
     recordings = [load_recording(Path(p)) for p in job.recordings]
     if any(r is None for r in recordings):
@@ -77,6 +86,11 @@ def video_job(job: VideoJob, marker_dir: str) -> list[str]:
     beam_body, site_local = int(site.bodyid[0]), np.array(model.site_pos[site.id], dtype=float)
     n = max(r["arrays"]["t"].size for r in recordings)
     writers = [VideoWriter(path, fps, preset=job.preset) for path in job.outputs]
+    strips = [
+        StripChart(width, STRIP_HEIGHT, duration=job.duration, x_range=physics.params.sensed_travel)
+        for _ in recordings
+    ]
+    drawn = [-1] * len(recordings)  # the last sample drawn on each strip
     # A recording that ended (ball lost) shows its last frame from then on: rendered once.
     last: dict[int, np.ndarray] = {}
     try:
@@ -109,6 +123,11 @@ def video_job(job: VideoJob, marker_dir: str) -> list[str]:
                     overlay_info(
                         frame, t=t_show, controller=label, scenario=job.scenario, extra=extra
                     )
+                    if job.strip:  # every control step since the last frame; none past the end
+                        for jj in range(drawn[i] + 1, j + 1):
+                            strips[i].add(arrays["t"][jj], arrays["x"][jj], arrays["x_ref"][jj])
+                        drawn[i] = max(drawn[i], j)
+                        frame = stack_strip(frame, strips[i].image())
                     frames.append(frame)
                 for writer, frame in zip(writers, frames, strict=False):
                     writer.append(frame)
@@ -156,6 +175,7 @@ def plan_videos(config: BenchmarkConfig, rows: list[Row], cache_dir: Path) -> li
                     "fps": config.video_fps,
                     "size": config.video_size,
                     "preset": config.video_preset,
+                    "strip": config.video_strip,
                     "outputs": outputs,
                 }
             ).encode()
@@ -170,6 +190,8 @@ def plan_videos(config: BenchmarkConfig, rows: list[Row], cache_dir: Path) -> li
                 size=config.video_size,
                 key=key,
                 preset=config.video_preset,
+                strip=config.video_strip,
+                duration=config.duration_for(name),
             )
         )
     return jobs
