@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The Debian packages the project needs: libosmesa6 (headless OpenGL for the videos and the
-# rendering tests) and xvfb (a virtual X display: the test of render_mode="human"). Installs the missing ones when run as root with apt-get; otherwise prints
-# the command to run and exits 1 if any is missing.
+# rendering tests) and xvfb (a virtual X display: the test of render_mode="human"). Installs
+# the missing ones when run as root with apt-get; otherwise prints the command to run and
+# exits 1 if any is missing.
 set -euo pipefail
 PACKAGES=(libosmesa6 xvfb)
 if ! command -v dpkg-query >/dev/null; then
