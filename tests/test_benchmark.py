@@ -252,8 +252,13 @@ def test_tiny_run_writes_every_output(tiny_run: tuple[Path, dict]) -> None:
     ]
     single = iio.imread(videos / "pd_square.mp4")
     both = iio.imread(videos / "pd_vs_lqr_square.mp4")
-    assert single.shape[1:] == (120, 160, 3)
-    assert both.shape[1:] == (120, 2 * 160 + 4, 3)
+    # Each panel: the 160 x 120 scene and the 40 px strip chart of x(t), x_ref(t) under it.
+    assert single.shape[1:] == (120 + 40, 160, 3)
+    assert both.shape[1:] == (120 + 40, 2 * 160 + 4, 3)
+    # The strip's curves build up: ever more of it differs from the first frame's.
+    strip = single[:, 120:].astype(int)
+    drawn = [np.count_nonzero(np.abs(f - strip[0]).sum(axis=2) > 60) for f in strip]
+    assert drawn[-1] > drawn[10] > drawn[1] > 0
     assert single.shape[0] == both.shape[0] == 21  # t = 0, 0.1, …, 2.0 s
     assert not [p for p in out.rglob("*.tmp")]
 
@@ -350,6 +355,7 @@ def test_a_terminated_run_leaves_no_partial_file_and_resumes(tmp_path: Path) -> 
             seeds=3,
             video_size=(160, 120),
             video_fps=10.0,
+            video_strip=False,
             jobs=1,
             progress=False,
             out=out,
@@ -358,6 +364,7 @@ def test_a_terminated_run_leaves_no_partial_file_and_resumes(tmp_path: Path) -> 
     assert resumed["meta"]["episodes_cached"] == cached
     assert resumed["meta"]["episodes_run"] == 3 - cached
     assert [p.name for p in (out / "videos").iterdir()] == ["pd_square.mp4"]
+    assert iio.imread(out / "videos" / "pd_square.mp4").shape[1:] == (120, 160, 3)  # no strip
 
 
 # --- bad input -----------------------------------------------------------------------------

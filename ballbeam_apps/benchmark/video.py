@@ -21,10 +21,13 @@ from ballbeam_apps.benchmark.episodes import Row, canonical
 from ballbeam_apps.benchmark.scenarios import SCENARIOS
 from ballbeam_apps.files import atomic_write
 
-__all__ = ["STRIP_HEIGHT", "VideoJob", "plan_videos", "video_done", "video_job"]
+__all__ = ["VideoJob", "plan_videos", "strip_height", "video_done", "video_job"]
 
-#: px: height of the strip chart under each panel (a 640 × 480 panel becomes 640 × 600).
-STRIP_HEIGHT = 120
+
+def strip_height(height: int) -> int:
+    """px: the strip chart under a panel ``height`` px high: a quarter of it, at least 40 (a
+    640 × 480 panel becomes 640 × 600)."""
+    return max(40, height // 4)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,8 +89,11 @@ def video_job(job: VideoJob, marker_dir: str) -> list[str]:
     beam_body, site_local = int(site.bodyid[0]), np.array(model.site_pos[site.id], dtype=float)
     n = max(r["arrays"]["t"].size for r in recordings)
     writers = [VideoWriter(path, fps, preset=job.preset) for path in job.outputs]
+    travel = physics.params.sensed_travel
+    # The time axis: the episode's duration, or the recordings' end if that is later (one step).
+    span = max(job.duration, *(float(r["arrays"]["t"][-1]) for r in recordings))
     strips = [
-        StripChart(width, STRIP_HEIGHT, duration=job.duration, x_range=physics.params.sensed_travel)
+        StripChart(width, strip_height(height), duration=span, x_range=travel)
         for _ in recordings
     ]
     drawn = [-1] * len(recordings)  # the last sample drawn on each strip

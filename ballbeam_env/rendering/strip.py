@@ -86,8 +86,10 @@ class StripChart:
             raise ValueError(f"t0={t0!r} must be a finite time in seconds")
         self.duration, self.x_range, self.t0 = float(duration), float(x_range), float(t0)
         self._colors = (_check_color("x", BALL_COLOR), _check_color("x_ref", REFERENCE_COLOR))
-        # The plot area: a left margin for the mm labels, a line at the top for the legend.
-        self._left, self._right = 44, self.width - 8
+        # The plot area: a left margin for the mm labels (a strip under 80 px high has none),
+        # a line at the top for the legend.
+        self._labels = self.height >= 80
+        self._left, self._right = (44 if self._labels else 6), self.width - 8
         self._top, self._bottom = 16, self.height - 6
         self._axes = self._draw_axes()
         self.reset(t0)
@@ -107,7 +109,7 @@ class StripChart:
         for x in (-self.x_range, -self.x_range / 2, 0.0, self.x_range / 2, self.x_range):
             row = int(round(self._row(x)))
             canvas[row, self._left : self._right + 1] = _GRID
-            if x != 0.0 and abs(x) != self.x_range / 2:
+            if not self._labels or (x != 0.0 and abs(x) != self.x_range / 2):
                 continue
             label = f"{x * 1e3:+.0f}" if x else "0 mm"
             _blend_text(canvas, label, 2, row - _LABEL // 2, _AXIS_TEXT)
@@ -116,7 +118,8 @@ class StripChart:
         for text, color in (("x (ball)", BALL_COLOR), ("x_ref", REFERENCE_COLOR)):
             canvas[7:9, left : left + 14] = color
             left += 18 + _blend_text(canvas, text, left + 18, 1, _AXIS_TEXT) + 14
-        _blend_text(canvas, f"{self.duration:g} s", self._right - 30, 1, _AXIS_TEXT)
+        if self.width >= 320:
+            _blend_text(canvas, f"{self.duration:g} s", self._right - 30, 1, _AXIS_TEXT)
         canvas.setflags(write=False)
         return canvas
 
@@ -149,7 +152,7 @@ class StripChart:
             raise ValueError(f"t={t!r}, x={x!r}, x_ref={x_ref!r} must be finite")
         if self._last is not None and t < self._last[0]:
             self.reset(t)
-        elif t > self.t0 + self.duration:
+        elif t > self.t0 + self.duration * (1 + 1e-9):  # not for a rounding error at the end
             self.reset(self.t0 + self.duration * math.floor((t - self.t0) / self.duration))
         c1 = self._col(t)
         if self._last is None:
