@@ -33,6 +33,7 @@ from controllers.ppo import LearnedController, ObsLayout
 __all__ = [
     "CheckpointCallback",
     "EvalCallback",
+    "ProgressCallback",
     "WallClockCallback",
     "checkpoint_steps",
     "make_callbacks",
@@ -99,8 +100,52 @@ class CheckpointCallback(BaseCallback):
                 file.unlink()
 
 
+class ProgressCallback(BaseCallback):
+    """The training's progress bar (tqdm), which also shows the evaluations as they run.
+
+    Stable-Baselines3's own bar (``learn(progress_bar=True)``) stands still at its last count
+    while a callback evaluates; this one says ``evaluating 3/9: square@sel0`` (or ``PD
+    reference``) meanwhile, then goes back to ``training``.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.bar: Any = None
+
+    def _on_training_start(self) -> None:
+        from tqdm import tqdm
+
+        total = int(self.locals["total_timesteps"]) - int(self.model.num_timesteps)
+        self.bar = tqdm(total=max(total, 0), desc="training", unit="step", dynamic_ncols=True)
+
+    def _on_step(self) -> bool:
+        if self.bar is not None:
+            self.bar.update(self.training_env.num_envs)
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+    def status(
+        self, done: int, total: int, case: EvalCase | None, what: str = "evaluating"
+    ) -> None:
+        """A ``progress`` hook of :func:`~ballbeam_apps.training.evaluation.evaluate_cases`."""
+        if self.bar is None:
+            return
+        if case is None:
+            self.bar.set_description_str("training", refresh=True)
+        else:
+            self.bar.set_description_str(f"{what} {done + 1}/{total}: {case.name}", refresh=True)
+
+
 class EvalCallback(BaseCallback):
-    """Evaluate on fixed cases every ``freq`` steps; keep the best model (``best/``)."""
+    """Evaluate on fixed cases every ``freq`` steps; keep the best model (``best/``).
+
+    The PD's reference scores are computed when training starts, shown on the progress bar
+    (``progress``) as the evaluations are.
+    """
 
     def __init__(
         self,
@@ -109,17 +154,28 @@ class EvalCallback(BaseCallback):
         clock: dict[str, Any],
         freq: int,
         cases: Sequence[EvalCase],
+        progress: ProgressCallback | None = None,
     ) -> None:
         super().__init__()
         self.run, self.layout, self.clock = run, layout, clock
         self.run_dir = Path(run["run_dir"])
         self.freq = max(int(freq) // run["n_envs"], 1)
         self.cases = tuple(cases)
-        self.reference = reference_scores(self.cases)
+        self.progress = progress
+        self.reference: dict[str, float] | None = None
         best_card = self.run_dir / "best" / "best_model.json"
         self.best = math.inf
         if best_card.is_file():  # a resumed run keeps its best
             self.best = json.loads(best_card.read_text()).get("score", math.inf)
+
+    def _hook(self, what: str) -> Any:
+        if self.progress is None:
+            return None
+        return lambda done, total, case: self.progress.status(done, total, case, what)
+
+    def _on_training_start(self) -> None:
+        if self.reference is None:
+            self.reference = reference_scores(self.cases, self._hook("PD reference"))
 
     def _on_step(self) -> bool:
         if self.n_calls % self.freq == 0:
@@ -134,7 +190,9 @@ class EvalCallback(BaseCallback):
         def factory(env: Any) -> LearnedController:
             return LearnedController.from_model(model, algo, layout, norm, env)
 
-        results = evaluate_cases(factory, self.cases)
+        if self.reference is None:  # evaluate() called outside learn()
+            self.reference = reference_scores(self.cases, self._hook("PD reference"))
+        results = evaluate_cases(factory, self.cases, self._hook("evaluating"))
         value = score(results, self.reference, run["eval_settle_weight"], run["eval_settle_scope"])
         for r in results:
             self.logger.record(f"eval/{r.scenario}_mean_abs_error_mm", 1e3 * r.mean_abs_error)
@@ -207,15 +265,23 @@ class WallClockCallback(BaseCallback):
 
 
 def make_callbacks(
-    run: dict[str, Any], layout: ObsLayout, clock: dict[str, Any], evaluate: bool = True
+    run: dict[str, Any],
+    layout: ObsLayout,
+    clock: dict[str, Any],
+    evaluate: bool = True,
+    progress: bool = False,
 ) -> list[BaseCallback]:
     """The run's callbacks: the checkpoint callback first (its ``save()`` ends the run), the
-    clock, and the evaluation unless ``evaluate`` is false."""
+    clock, the progress bar if ``progress`` (before the evaluation, which reports to it), and
+    the evaluation unless ``evaluate`` is false."""
     callbacks: list[BaseCallback] = [
         CheckpointCallback(run, layout, clock, run["checkpoint_freq"]),
         WallClockCallback(run, clock),
     ]
+    bar = ProgressCallback() if progress else None
+    if bar is not None:
+        callbacks.append(bar)
     if evaluate:  # the PD's reference scores cost a few seconds: only when evaluating
         cases = selection_cases(run["eval_randomized"])
-        callbacks.append(EvalCallback(run, layout, clock, run["eval_freq"], cases))
+        callbacks.append(EvalCallback(run, layout, clock, run["eval_freq"], cases, bar))
     return callbacks

@@ -200,21 +200,35 @@ class Rebinding:
 
 
 def evaluate_cases(
-    controller_factory: Callable[[Any], Any], cases: Sequence[EvalCase]
+    controller_factory: Callable[[Any], Any],
+    cases: Sequence[EvalCase],
+    progress: Callable[[int, int, EvalCase | None], None] | None = None,
 ) -> list[EpisodeResult]:
     """Evaluate ``controller_factory(env)`` on each case (a new controller per episode).
 
     A controller is built for each episode's environment because model-based controllers (the
-    PD) take their constants from the plant they drive.
+    PD) take their constants from the plant they drive. ``progress(done, total, case)``, if
+    given, is called before each case and once at the end (``case`` None): the training's
+    progress bar shows it.
     """
-    return [evaluate_controller(Rebinding(controller_factory), case) for case in cases]
+    results = []
+    for i, case in enumerate(cases):
+        if progress is not None:
+            progress(i, len(cases), case)
+        results.append(evaluate_controller(Rebinding(controller_factory), case))
+    if progress is not None:
+        progress(len(cases), len(cases), None)
+    return results
 
 
-def reference_scores(cases: Sequence[EvalCase]) -> dict[str, float]:
+def reference_scores(
+    cases: Sequence[EvalCase],
+    progress: Callable[[int, int, EvalCase | None], None] | None = None,
+) -> dict[str, float]:
     """The PD's mean |x − x_ref| on the cases: the yardstick of the evaluation score."""
     from controllers import make_controller
 
-    results = evaluate_cases(lambda env: make_controller("pd", env), cases)
+    results = evaluate_cases(lambda env: make_controller("pd", env), cases, progress)
     return {r.scenario: r.mean_abs_error for r in results}
 
 

@@ -280,7 +280,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     t_start = time.perf_counter()
     clock = {"elapsed": lambda: previous_wall + time.perf_counter() - t_start}
     model, venv = _model(args, hp, raw, run_dir, checkpoint)
-    callbacks = make_callbacks(run, layout, clock, evaluate=not args.no_eval)
+    # Our own progress bar (not SB3's): it shows the evaluations too.
+    callbacks = make_callbacks(
+        run, layout, clock, evaluate=not args.no_eval, progress=not args.no_progress
+    )
     remaining = n_timesteps - int(model.num_timesteps)
     if remaining > 0:
         model.learn(
@@ -288,7 +291,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             callback=callbacks,
             tb_log_name=args.algo,
             reset_num_timesteps=checkpoint is None,
-            progress_bar=not args.no_progress,
+            progress_bar=False,
         )
     callbacks[0].save()  # a final checkpoint, so that --resume with more steps continues it
     final = run_dir / "final" / "final_model.zip"
