@@ -166,8 +166,14 @@
               pos="-0.3045 0 0.0529204619" zaxis="1 0 0" material="sensor_lens"/>
         <geom name="sensor_right_lens" class="visual" type="cylinder" size="0.0040 0.0005"
               pos="0.3045 0 0.0529204619" zaxis="-1 0 0" material="sensor_lens"/>
-        <!-- What makes a Sharp GP2Y0A21 recognisable: two round windows side by side (emitter,
-             detector), the mounting tabs and the white connector at the back. -->
+        <!-- The end stops above are collision geoms (group 3, not drawn): these draw the two
+             sensor bodies, and what makes a Sharp GP2Y0A21 recognisable: two round windows
+             side by side (emitter, detector), the mounting tabs and the white connector at the
+             back. -->
+        <geom name="sensor_left_body" class="visual" type="box" size="0.00675 0.01475 0.0065"
+              pos="-0.31175 0 0.0529204619" material="sensor_case"/>
+        <geom name="sensor_right_body" class="visual" type="box" size="0.00675 0.01475 0.0065"
+              pos="0.31175 0 0.0529204619" material="sensor_case"/>
         <geom name="sensor_left_window_a" class="visual" type="cylinder" size="0.0045 0.0006"
               pos="-0.3044 -0.0075 0.0529204619" zaxis="1 0 0" material="sensor_window"/>
         <geom name="sensor_left_window_b" class="visual" type="cylinder" size="0.0045 0.0006"
