@@ -153,13 +153,22 @@ _CHILD = textwrap.dedent(
     np.save(out + "/shot.npy", shot)
     offscreen.reset(seed=3)
     frame = offscreen.render()
-    window_open = shown.unwrapped.mujoco_renderer.is_open
+    viewer = shown.unwrapped.mujoco_renderer
+    window_open = viewer.is_open
+    viewer._handle.close()  # as if the user closed the window: the episode goes on
+    import warnings
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for a in actions[:3]:
+            shown.step(np.array([a]))
+    user_closed = [str(w.message) for w in caught if "window was closed" in str(w.message)]
     for env in (shown, plain, offscreen):
         env.close()
     print(json.dumps({
         "same_episode": bool(np.array_equal(*trajectories)),
         "window_open": bool(window_open),
-        "closed": not shown.unwrapped.mujoco_renderer.is_open,
+        "closed": not viewer.is_open,
+        "user_closed_warnings": len(user_closed),
         "offscreen_std": float(frame.std()),
         "backend": os.environ.get("MUJOCO_GL"),
     }))
@@ -190,6 +199,7 @@ def test_window_shows_the_bench_under_xvfb(xvfb: str, tmp_path: Path, backend: s
     assert done.returncode == 0, done.stderr[-3000:]
     report = json.loads(done.stdout.strip().splitlines()[-1])
     assert report["window_open"] and report["closed"]
+    assert report["user_closed_warnings"] == 1  # said once, then the episode runs on
     assert report["same_episode"], "viewing changed the episode"
     assert report["offscreen_std"] > 20
     assert report["backend"] == (backend or None)
