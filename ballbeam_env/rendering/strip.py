@@ -106,20 +106,27 @@ class StripChart:
     def _draw_axes(self) -> np.ndarray:
         canvas = np.empty((self.height, self.width, 3), np.uint8)
         canvas[:] = _BACKGROUND
-        for x in (-self.x_range, -self.x_range / 2, 0.0, self.x_range / 2, self.x_range):
-            row = int(round(self._row(x)))
+        # Grid lines every 100 mm (50 mm on a short axis), labelled, and at the axis's ends.
+        step = 0.1 if self.x_range >= 0.15 else 0.05
+        n = math.floor(self.x_range / step + 1e-9)
+        ticks = step * np.arange(-n, n + 1)
+        for x in (-self.x_range, self.x_range):
+            canvas[int(round(self._row(x))), self._left : self._right + 1] = _GRID
+        for x in ticks:
+            row = int(round(self._row(float(x))))
             canvas[row, self._left : self._right + 1] = _GRID
-            if not self._labels or (x != 0.0 and abs(x) != self.x_range / 2):
-                continue
-            label = f"{x * 1e3:+.0f}" if x else "0 mm"
-            _blend_text(canvas, label, 2, row - _LABEL // 2, _AXIS_TEXT)
+            if self._labels:
+                label = f"{x * 1e3:+.0f}" if abs(x) > 1e-12 else "0 mm"
+                _blend_text(canvas, label, 2, row - _LABEL // 2, _AXIS_TEXT)
         canvas[self._top : self._bottom + 1, self._left] = _GRID
         left = self._left + 4
         for text, color in (("x (ball)", BALL_COLOR), ("x_ref", REFERENCE_COLOR)):
             canvas[7:9, left : left + 14] = color
             left += 18 + _blend_text(canvas, text, left + 18, 1, _AXIS_TEXT) + 14
         if self.width >= 320:
-            _blend_text(canvas, f"{self.duration:g} s", self._right - 30, 1, _AXIS_TEXT)
+            label = f"{self.duration:.0f} s"
+            width = _text_mask(label, _LABEL).shape[1]
+            _blend_text(canvas, label, self._right - width, 1, _AXIS_TEXT)
         canvas.setflags(write=False)
         return canvas
 
