@@ -11,6 +11,10 @@ are built on:
 - :func:`draw_text`, :func:`overlay_info` and :func:`side_by_side`
   (:mod:`~ballbeam_env.rendering.overlays`) draw a time/label overlay and compose panels, with
   Pillow's default font and numpy only.
+- :class:`StripChart` and :func:`stack_strip` (:mod:`~ballbeam_env.rendering.strip`) draw
+  x(t) and x_ref(t) so far in a strip under a frame (on in the benchmark's videos).
+- :class:`~ballbeam_env.rendering.viewer.HumanViewer` is ``render_mode="human"``: MuJoCo's
+  interactive viewer in real time (it needs a display; imported by the environment only then).
 - :class:`VideoWriter` and :func:`record_video` (:mod:`~ballbeam_env.rendering.video`) write
   H.264 mp4 through the ffmpeg binary that ships with ``imageio-ffmpeg``, atomically: an
   interrupted run leaves no half-written file.
@@ -26,6 +30,7 @@ from __future__ import annotations
 from ballbeam_env.rendering.frames import MARKER_SITE, FrameRenderer
 from ballbeam_env.rendering.gl import RenderingUnavailableError, configure_gl, gl_problem
 from ballbeam_env.rendering.overlays import draw_text, format_overlay, overlay_info, side_by_side
+from ballbeam_env.rendering.strip import StripChart, stack_strip
 from ballbeam_env.rendering.video import X264_PRESETS, VideoWriter, record_video
 
 __all__ = [
@@ -37,6 +42,8 @@ __all__ = [
     "format_overlay",
     "overlay_info",
     "side_by_side",
+    "StripChart",
+    "stack_strip",
     "VideoWriter",
     "record_video",
     "MARKER_SITE",
