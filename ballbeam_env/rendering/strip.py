@@ -85,7 +85,10 @@ class StripChart:
         if not math.isfinite(t0):
             raise ValueError(f"t0={t0!r} must be a finite time in seconds")
         self.duration, self.x_range, self.t0 = float(duration), float(x_range), float(t0)
-        self._colors = (_check_color("x", BALL_COLOR), _check_color("x_ref", REFERENCE_COLOR))
+        self._colors = tuple(
+            _check_color(name, c).astype(np.uint8)
+            for name, c in (("x", BALL_COLOR), ("x_ref", REFERENCE_COLOR))
+        )
         # The plot area: a left margin for the mm labels (a strip under 80 px high has none),
         # a line at the top for the legend.
         self._labels = self.height >= 80
@@ -139,14 +142,23 @@ class StripChart:
         self._last: tuple[float, float, float] | None = None
 
     def _segment(self, c0: float, r0: float, c1: float, r1: float, color: np.ndarray) -> None:
+        """A 2 px thick line; short ones (most: one control step) point by point, as numpy's
+        per-call overhead would cost more than the pixels."""
         n = int(max(abs(c1 - c0), abs(r1 - r0))) + 1
+        canvas, width, height = self._canvas, self.width, self.height
+        if n <= 16:
+            for i in range(n + 1):
+                col = round(c0 + (c1 - c0) * i / n)
+                if 0 <= col < width:
+                    row = min(max(round(r0 + (r1 - r0) * i / n), 0), height - 1)
+                    canvas[row : row + 2, col] = color
+            return
         cols = np.rint(np.linspace(c0, c1, n + 1)).astype(int)
         rows = np.rint(np.linspace(r0, r1, n + 1)).astype(int)
-        ok = (cols >= 0) & (cols < self.width)
-        cols, rows = cols[ok], rows[ok]
-        for dr in (0, 1):  # 2 px thick
-            rr = np.clip(rows + dr, 0, self.height - 1)
-            self._canvas[rr, cols] = color.astype(np.uint8)
+        ok = (cols >= 0) & (cols < width)
+        cols, rows = cols[ok], np.clip(rows[ok], 0, height - 1)
+        canvas[rows, cols] = color
+        canvas[np.minimum(rows + 1, height - 1), cols] = color
 
     def add(self, t: float, x: float, x_ref: float) -> None:
         """Append one sample: the curves are extended from the previous sample to this one.
