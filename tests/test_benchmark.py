@@ -437,3 +437,12 @@ def test_command_line_entry_points(tmp_path: Path) -> None:
     ).stdout
     assert all(name in listing for name in benchmark.SCENARIO_NAMES)
     assert "pd" in listing and "lqr" in listing
+
+
+def test_video_strip_is_on_by_default_and_can_be_turned_off() -> None:
+    from ballbeam_apps.benchmark.cli import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args([]).video_strip is True
+    assert parser.parse_args(["--no-video-strip"]).video_strip is False
+    assert BenchmarkConfig().video_strip is True
