@@ -93,8 +93,7 @@ def video_job(job: VideoJob, marker_dir: str) -> list[str]:
     # The time axis: the episode's duration, or the recordings' end if that is later (one step).
     span = max(job.duration, *(float(r["arrays"]["t"][-1]) for r in recordings))
     strips = [
-        StripChart(width, strip_height(height), duration=span, x_range=travel)
-        for _ in recordings
+        StripChart(width, strip_height(height), duration=span, x_range=travel) for _ in recordings
     ]
     drawn = [-1] * len(recordings)  # the last sample drawn on each strip
     # A recording that ended (ball lost) shows its last frame from then on: rendered once.
