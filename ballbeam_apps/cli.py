@@ -18,13 +18,14 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("ballbeam_apps.benchmark", "compare controllers headless: tables, plots, videos"),
     "train": ("ballbeam_apps.training", "train a policy (PPO; options: `ballbeam train --help`)"),
     "perf": ("ballbeam_apps.perf", "measure the simulator's speed (`ballbeam perf --help`)"),
+    "export-c": ("ballbeam_apps.export_c", "a controller as C for the bench's Arduino Uno"),
 }
 """Subcommand -> (module whose ``main(argv)`` runs it, one-line description)."""
 
 
 def _usage() -> str:
     lines = ["usage: ballbeam {" + ",".join(SUBCOMMANDS) + "} [options]", "", "subcommands:"]
-    lines += [f"  {name:<7} {help_}" for name, (_, help_) in SUBCOMMANDS.items()]
+    lines += [f"  {name:<8} {help_}" for name, (_, help_) in SUBCOMMANDS.items()]
     lines += ["", "`ballbeam <subcommand> --help` shows a subcommand's options."]
     return "\n".join(lines)
 

@@ -21,6 +21,7 @@ import numpy as np
 
 __all__ = [
     "BUILTIN_MODULES",
+    "C_LIBRARY_PREFIX",
     "CONTROLLERS",
     "Controller",
     "LinearDesign",
@@ -97,6 +98,9 @@ def register_controller(
     return decorate
 
 
+C_LIBRARY_PREFIX = "c:"
+"""``c:DIR`` names the C controller exported into DIR (``controllers.c_library``)."""
+
 POLICY_SUFFIXES: tuple[str, ...] = (".zip", ".pt", ".pth", ".onnx", ".pkl")
 """File endings that make a spec a policy file rather than a controller name."""
 
@@ -109,6 +113,8 @@ def is_policy_path(spec: str) -> bool:
     :func:`make_controller` and ``ballbeam_apps.controller_specs``.
     """
     spec = str(spec)
+    if spec.startswith(C_LIBRARY_PREFIX):
+        return False
     return (
         os.sep in spec
         or "/" in spec
@@ -125,8 +131,9 @@ def make_controller(name: str, env: Any, **kwargs: Any) -> Controller:
     name : str
         ``"pd"`` (the firmware of Côrte Real (2021)), ``"place"``, ``"lqr"`` (the designs of
         Nascimento (2021) on the bench), ``"ppo"`` (the shipped policy), or a path to a policy
-        file (:func:`is_policy_path`), loaded by ``"ppo"``; :func:`available_controllers` lists
-        the names.
+        file (:func:`is_policy_path`), loaded by ``"ppo"``, or ``"c:DIR"``, the C controller
+        exported into DIR (``ballbeam export-c``, :mod:`controllers.c_library`);
+        :func:`available_controllers` lists the names.
     env : gymnasium.Env
     **kwargs
         Passed to the controller (e.g. ``Kp=0.5`` for ``"pd"``).
@@ -136,6 +143,9 @@ def make_controller(name: str, env: Any, **kwargs: Any) -> Controller:
     ValueError
         For an unknown name; the message lists the known ones.
     """
+    if str(name).startswith(C_LIBRARY_PREFIX):
+        c_library = importlib.import_module("controllers.c_library")
+        return c_library.make_c_controller(env, str(name), **kwargs)
     _load_builtin()
     if name not in CONTROLLERS and "ppo" in CONTROLLERS and is_policy_path(name):
         # A path to a learned policy checkpoint (its JSON card beside it): see controllers.ppo.

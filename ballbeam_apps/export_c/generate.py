@@ -1,0 +1,161 @@
+"""``ballbeam export-c``: write a controller as C, with the firmware around it and a Makefile.
+
+:func:`export_c` builds the named controller for ``BallBeam-v0`` (the environment's keyword
+arguments as given), reads its numbers (:mod:`.params_lqr`, :mod:`.params_mlp`) into
+``ctl_params.h`` and copies the C sources and the ``Makefile`` of ``templates/`` beside it,
+with ``controller.json``, the card that :mod:`controllers.c_library` (the ``c:DIR``
+controller) reads. ``docs/arduino.md`` describes the result and the measured budgets.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+
+import ballbeam_env  # noqa: F401 - registers BallBeam-v0
+from ballbeam_apps.export_c.params_lqr import CLOCK_CAPACITY, lqr_definitions
+from ballbeam_apps.export_c.params_mlp import mlp_definitions
+from ballbeam_apps.files import atomic_write
+from controllers import make_controller
+from controllers.c_library import CARD_FORMAT, CARD_NAME
+from controllers.ppo import LearnedController
+from controllers.state_feedback import BenchStateFeedback
+
+__all__ = ["TEMPLATES", "export_c", "params_header"]
+
+TEMPLATES: tuple[str, ...] = (
+    "Makefile",
+    "controller.c",
+    "controller.h",
+    "ctl_clock.c",
+    "ctl_clock.h",
+    "ctl_lqr.c",
+    "ctl_lqr.h",
+    "ctl_mlp.c",
+    "ctl_mlp.h",
+    "ctl_real.h",
+    "cycles.c",
+    "firmware.c",
+)
+"""The files copied as they are from the package's ``templates/``."""
+
+
+def _parts(ctrl: Any) -> tuple[BenchStateFeedback | None, LearnedController | None]:
+    if isinstance(ctrl, BenchStateFeedback):
+        return ctrl, None
+    if isinstance(ctrl, LearnedController):
+        base = ctrl.base
+        if base is not None and not isinstance(base, BenchStateFeedback):
+            raise ValueError(
+                f"export-c: a residual policy on {ctrl.layout.base!r} is not supported; its "
+                "base must be one of the LQR state feedbacks (lqr_fast, lqr_bench)"
+            )
+        return base, ctrl
+    raise ValueError(
+        f"export-c: controller {getattr(ctrl, 'name', type(ctrl).__name__)!r} is not supported; "
+        "allowed: the LQR state feedback (lqr_fast, lqr_bench, lqr) and PPO MLP policies "
+        "(plain or residual on an LQR)"
+    )
+
+
+def params_header(ctrl: Any, env: Any) -> tuple[str, dict[str, Any]]:
+    """``ctl_params.h`` for ``ctrl`` built on ``env``, and what it holds (for the card)."""
+    lqr, policy = _parts(ctrl)
+    macros: list[str] = [f"#define CTL_OBS_DIM {int(env.unwrapped.observation_space.shape[0])}"]
+    arrays: list[str] = []
+    info: dict[str, Any] = {"parts": []}
+    if lqr is not None:
+        m, a = lqr_definitions(lqr, env)
+        macros += m
+        arrays += a
+        info["parts"].append("lqr")
+    else:
+        macros += ["#define CTL_HAS_LQR 0", "#define LQR_CLOCK 0"]
+    if policy is not None:
+        m, a, mlp_info = mlp_definitions(policy)
+        macros += m
+        arrays += a
+        info["parts"].append("mlp")
+        info["mlp"] = mlp_info
+    else:
+        macros.append("#define CTL_HAS_MLP 0")
+    host, avr = CLOCK_CAPACITY["host"], CLOCK_CAPACITY["avr"]
+    names = ("CLK_MAX_HYP", "CLK_MAX_VERT", "CLK_MAX_KEPT")
+    capacity = [
+        "#ifdef __AVR__",
+        *(f"#define {k} {v}" for k, v in zip(names, avr, strict=True)),
+        "#else",
+        *(f"#define {k} {v}" for k, v in zip(names, host, strict=True)),
+        "#endif",
+    ]
+    if lqr is None or not lqr.clocks:
+        capacity = ["#define CLK_MAX_HYP 1", "#define CLK_MAX_VERT 3", "#define CLK_MAX_KEPT 1"]
+    info["clock_capacity"] = {"host": list(host), "avr": list(avr)}
+    text = "\n".join(
+        [
+            "/* Written by `ballbeam export-c`: the controller's numbers. Do not edit. */",
+            "#ifndef CTL_PARAMS_H",
+            "#define CTL_PARAMS_H",
+            '#include "ctl_real.h"',
+            *macros,
+            *capacity,
+            *arrays,
+            "#endif",
+            "",
+        ]
+    )
+    return text, info
+
+
+def export_c(controller: str, out: str | Path, env_kwargs: dict[str, Any] | None = None) -> Path:
+    """Write ``controller`` (a name or policy path) as C into ``out``; returns ``out``.
+
+    Parameters
+    ----------
+    controller : str
+        ``"lqr_fast"`` (or another LQR state feedback), ``"ppo"`` or a PPO policy file.
+    out : str or Path
+        The folder to write (created; files of an earlier export are replaced).
+    env_kwargs : dict, optional
+        ``BallBeam-v0``'s keyword arguments the controller is built for (default: none, the
+        UFPA bench with its sensor observation).
+
+    Raises
+    ------
+    ValueError
+        For a controller the C port does not implement (the message says which part).
+    """
+    kwargs = dict(env_kwargs or {})
+    env = gym.make("BallBeam-v0", **kwargs)
+    try:
+        ctrl = make_controller(controller, env)
+        header, info = params_header(ctrl, env)
+    finally:
+        env.close()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    templates = resources.files("ballbeam_apps.export_c") / "templates"
+    for name in TEMPLATES:
+        with resources.as_file(templates / name) as src:
+            shutil.copyfile(src, out / name)
+    _write(out / "ctl_params.h", header)
+    card = {
+        "format": CARD_FORMAT,
+        "controller": controller,
+        "env_id": "BallBeam-v0",
+        "env_kwargs": kwargs,
+        "obs_mode": "sensor",
+        **info,
+    }
+    _write(out / CARD_NAME, json.dumps(card, indent=1) + "\n")
+    return out
+
+
+def _write(path: Path, text: str) -> None:
+    with atomic_write(path) as f:
+        f.write(text)
