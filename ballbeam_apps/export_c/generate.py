@@ -10,6 +10,7 @@ controller) reads. ``docs/arduino.md`` describes the result and the measured bud
 from __future__ import annotations
 
 import json
+import math
 import shutil
 from importlib import resources
 from pathlib import Path
@@ -18,10 +19,18 @@ from typing import Any
 import gymnasium as gym
 
 import ballbeam_env  # noqa: F401 - registers BallBeam-v0
-from ballbeam_apps.export_c.params_lqr import CLOCK_CAPACITY, lqr_definitions
+from ballbeam_apps.export_c.params_lqr import (
+    CLOCK_CAPACITY,
+    CLOCK_DEDUP,
+    c_number,
+    lqr_definitions,
+)
 from ballbeam_apps.export_c.params_mlp import mlp_definitions
 from ballbeam_apps.files import atomic_write
+from ballbeam_env.sensors import firmware as fwsensors
 from controllers import make_controller
+from controllers.firmware import FirmwareParams
+from controllers.firmware.avr import PI as FIRMWARE_PI
 from controllers.c_library import CARD_FORMAT, CARD_NAME
 from controllers.ppo import LearnedController
 from controllers.state_feedback import BenchStateFeedback
@@ -63,10 +72,47 @@ def _parts(ctrl: Any) -> tuple[BenchStateFeedback | None, LearnedController | No
     )
 
 
+def firmware_definitions(env: Any) -> list[str]:
+    """The firmware's numbers (firmware.c) and the servo's pulse path, from their sources."""
+    plant = env.unwrapped
+    servo = plant.servo.params
+    fw = FirmwareParams()
+
+    def table(rows: Any) -> str:
+        text = ", ".join("{" + ", ".join(str(int(v)) for v in r) + "}" for r in rows)
+        return "{" + text + "}"
+
+    return [
+        f"#define SERVO_LEVEL_US {c_number(servo.level_pulse_us)}",
+        f"#define SERVO_US_PER_DEG {c_number(servo.us_per_deg)}",
+        f"#define SERVO_TICK_US {c_number(servo.tick_us)}",
+        f"#define SERVO_PULSE_RES {int(bool(servo.pulse_resolution))}",
+        f"#define SERVO_DEADBAND_US {c_number(servo.deadband_us)}",
+        f"#define FW_SERVO_OFFSET {int(round(servo.level_pulse_us / servo.tick_us))}",
+        f"#define FW_COMMAND_LIMIT_DEG {c_number(math.degrees(plant.command_limit))}",
+        f"#define FW_RANGE_LEVEL {{{', '.join(str(v) for v in fwsensors.RANGE_LEVEL_MM)}}}",
+        f"#define FW_VOLT_LEVEL {table(fwsensors.VOLT_LEVEL_CODE)}",
+        f"#define FW_MIN_RANGE {fwsensors.MIN_RANGE_MM}",
+        f"#define FW_SET_RANGE {fwsensors.SET_RANGE_MM}",
+        f"#define FW_MID_RANGE {fwsensors.MID_RANGE_MM}",
+        f"#define FW_MAX_RANGE {fwsensors.MAX_RANGE_MM}",
+        f"#define FW_VALID_LIMIT {fw.valid_limit}",
+        f"#define FW_WAVE {fw.wave}",
+        f"#define FW_TR_US {int(round(fw.reference_period * 1e6))}UL",
+        f"#define FW_XR {fw.xr_mm / 1e3!r}f",
+        f"#define FW_PEAK {fw.peak_mm / 1e3!r}f",
+        f"#define FW_T {fw.sample_period!r}f",
+        f"#define FW_PI {float(FIRMWARE_PI)!r}f",
+    ]
+
+
 def params_header(ctrl: Any, env: Any) -> tuple[str, dict[str, Any]]:
     """``ctl_params.h`` for ``ctrl`` built on ``env``, and what it holds (for the card)."""
     lqr, policy = _parts(ctrl)
-    macros: list[str] = [f"#define CTL_OBS_DIM {int(env.unwrapped.observation_space.shape[0])}"]
+    macros = [
+        f"#define CTL_OBS_DIM {int(env.unwrapped.observation_space.shape[0])}",
+        *firmware_definitions(env),
+    ]
     arrays: list[str] = []
     info: dict[str, Any] = {"parts": []}
     if lqr is not None:
@@ -87,14 +133,23 @@ def params_header(ctrl: Any, env: Any) -> tuple[str, dict[str, Any]]:
     host, avr = CLOCK_CAPACITY["host"], CLOCK_CAPACITY["avr"]
     names = ("CLK_MAX_HYP", "CLK_MAX_VERT", "CLK_MAX_KEPT")
     capacity = [
-        "#ifdef __AVR__",
+        "#if defined(__AVR__) || defined(CTL_AVR_CAPACITY)",
         *(f"#define {k} {v}" for k, v in zip(names, avr, strict=True)),
+        "#define CLK_DEDUP 1",
         "#else",
         *(f"#define {k} {v}" for k, v in zip(names, host, strict=True)),
+        "#define CLK_DEDUP 0",
         "#endif",
+        f"#define CLK_DEDUP_U {c_number(CLOCK_DEDUP[0])}",
+        f"#define CLK_DEDUP_P {c_number(CLOCK_DEDUP[1])}",
     ]
     if lqr is None or not lqr.clocks:
-        capacity = ["#define CLK_MAX_HYP 1", "#define CLK_MAX_VERT 3", "#define CLK_MAX_KEPT 1"]
+        capacity = [
+            "#define CLK_MAX_HYP 1",
+            "#define CLK_MAX_VERT 3",
+            "#define CLK_MAX_KEPT 1",
+            "#define CLK_DEDUP 0",
+        ]
     info["clock_capacity"] = {"host": list(host), "avr": list(avr)}
     text = "\n".join(
         [

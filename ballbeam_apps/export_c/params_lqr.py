@@ -16,17 +16,23 @@ import numpy as np
 from ballbeam_env.sensors import MAX_RANGE_MM, SET_RANGE_MM
 from controllers.state_feedback import BenchStateFeedback
 
-__all__ = ["CLOCK_CAPACITY", "c_array", "c_number", "lqr_definitions"]
+__all__ = ["CLOCK_CAPACITY", "CLOCK_DEDUP", "c_array", "c_number", "lqr_definitions"]
 
 CLOCK_CAPACITY: dict[str, tuple[int, int, int]] = {
-    # (hypotheses kept, vertices per polygon, polygons built by one change)
+    # (hypotheses kept, vertices per polygon, polygons left by one change)
     "host": (64, 64, 192),
-    "avr": (3, 12, 6),
+    "avr": (4, 8, 5),
 }
 """The update clocks' fixed capacities. The host's hold everything the Python keeps (its
 ``max_hypotheses`` is 64; polygons reach ~40 vertices); the AVR's fit its 2 KB of RAM: in an
 episode the clocks hold 1-4 numberings except for a few frames after a change that restarts
 them."""
+
+
+CLOCK_DEDUP: tuple[float, float] = (1e-5, 1e-7)
+"""s: on the AVR a clipped polygon's vertex within (1e-5 in u₀, 1e-7 in P) of the previous
+one is left out. Sutherland-Hodgman leaves such near-duplicates (polygons of up to ~40
+vertices in an episode, ≤ 7 without them); 1e-5 s is five binary32 ulps of u₀ at 30 s."""
 
 
 def c_number(value: float) -> str:
@@ -99,11 +105,6 @@ def lqr_definitions(ctrl: Any, env: Any) -> tuple[list[str], list[str]]:
         f"#define LQR_PUSH {c_number(ctrl.deadband_push_fraction)}",
         f"#define LQR_RAD_TO_DEG {c_number(180.0 / math.pi)}",
         f"#define LQR_DEG_TO_RAD {c_number(math.pi / 180.0)}",
-        f"#define SERVO_LEVEL_US {c_number(servo.level_pulse_us)}",
-        f"#define SERVO_US_PER_DEG {c_number(servo.us_per_deg)}",
-        f"#define SERVO_TICK_US {c_number(servo.tick_us)}",
-        f"#define SERVO_PULSE_RES {int(bool(servo.pulse_resolution))}",
-        f"#define SERVO_DEADBAND_US {c_number(servo.deadband_us)}",
         f"#define SET_RANGE_MM {c_number(SET_RANGE_MM)}",
         f"#define MAX_RANGE_MM {c_number(MAX_RANGE_MM)}",
         f"#define LQR_CLOCK {int(clock)}",

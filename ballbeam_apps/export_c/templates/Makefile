@@ -3,7 +3,8 @@
 #   make host    build/libcontroller.so: the controller step for this machine
 #   make cycles  build/cycles.elf: the controller step timed by Timer1, for simavr
 #   make size    avr-size of build/controller.elf
-# REAL=double builds the host library in binary64 (the AVR's double is binary32 anyway).
+# REAL=double builds the host library in binary64 (the AVR's double is binary32 anyway);
+# CAPACITY=avr gives it the AVR's smaller update-clock capacities (ctl_params.h).
 CTL_SRC := controller.c ctl_lqr.c ctl_clock.c ctl_mlp.c
 HDR := $(wildcard *.h)
 REAL ?= float
@@ -14,7 +15,9 @@ AVR_CC ?= avr-gcc
 AVR_CFLAGS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -Os -std=gnu99 -Wall -Wextra -ffunction-sections \
 	-fdata-sections -fno-fat-lto-objects -flto
 
-HOST_CFLAGS := -O2 -std=gnu99 -Wall -Wextra -fPIC -ffp-contract=off -DCTL_REAL=$(REAL)
+CAPACITY ?= host
+HOST_CFLAGS := -O2 -std=gnu99 -Wall -Wextra -fPIC -ffp-contract=off -DCTL_REAL=$(REAL) \
+	$(if $(filter avr,$(CAPACITY)),-DCTL_AVR_CAPACITY)
 
 .PHONY: all avr host cycles size clean
 all: avr host

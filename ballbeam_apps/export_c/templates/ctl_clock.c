@@ -6,12 +6,27 @@
 
 long clk_restarts, clk_dropped_hyp, clk_dropped_poly;
 
-/* The polygons being built by a change: room for every numbering before the narrowest
- * CLK_MAX_HYP are kept. One scratch area serves both clocks (they update in turn). */
+/* The polygons a change leaves: room for CLK_MAX_KEPT; beyond it the narrowest in P stay.
+ * The narrowest CLK_MAX_HYP of them are kept. One scratch area serves both clocks. */
 static clk_poly clk_kept[CLK_MAX_KEPT];
-static clk_poly clk_tmp;
+static clk_poly clk_tmp, clk_tmp2;
 
 void clk_reset(clk_clock *c) { c->count = 0; }
+
+/* Append a vertex; with CLK_DEDUP one within (CLK_DEDUP_U, CLK_DEDUP_P) of the previous is
+ * left out (Sutherland-Hodgman leaves near-duplicates that would fill the AVR's room). */
+static int clk_emit(clk_poly *out, uint8_t *m, ctl_real u, ctl_real p) {
+#if CLK_DEDUP
+    if (*m > 0 && fabs(u - out->v[*m - 1][0]) < CLK_DEDUP_U &&
+        fabs(p - out->v[*m - 1][1]) < CLK_DEDUP_P)
+        return 1;
+#endif
+    if (*m >= CLK_MAX_VERT) return 0;
+    out->v[*m][0] = u;
+    out->v[*m][1] = p;
+    (*m)++;
+    return 1;
+}
 
 /* Clip `in` to u0 + k P >= bound (above) or <= bound; 0 if fewer than 3 vertices remain or
  * the result needs more than CLK_MAX_VERT. */
@@ -26,19 +41,20 @@ static int clk_clip(const clk_poly *in, clk_poly *out, ctl_real k, ctl_real boun
         uint8_t j = (uint8_t)((i + 1) % n);
         ctl_real sp = side[i], sq = side[j];
         if (sp >= 0) {
-            if (m >= CLK_MAX_VERT) goto full;
-            out->v[m][0] = in->v[i][0];
-            out->v[m][1] = in->v[i][1];
-            m++;
+            if (!clk_emit(out, &m, in->v[i][0], in->v[i][1])) goto full;
         }
         if ((sp >= 0) != (sq >= 0)) {
             ctl_real f = sp / (sp - sq);
-            if (m >= CLK_MAX_VERT) goto full;
-            out->v[m][0] = in->v[i][0] + f * (in->v[j][0] - in->v[i][0]);
-            out->v[m][1] = in->v[i][1] + f * (in->v[j][1] - in->v[i][1]);
-            m++;
+            if (!clk_emit(out, &m, in->v[i][0] + f * (in->v[j][0] - in->v[i][0]),
+                          in->v[i][1] + f * (in->v[j][1] - in->v[i][1])))
+                goto full;
         }
     }
+#if CLK_DEDUP
+    if (m > 1 && fabs(out->v[0][0] - out->v[m - 1][0]) < CLK_DEDUP_U &&
+        fabs(out->v[0][1] - out->v[m - 1][1]) < CLK_DEDUP_P)
+        m--;
+#endif
     out->n = m;
     return m >= 3;
 full:
@@ -87,11 +103,25 @@ void clk_add_change(clk_clock *c, ctl_real a, ctl_real b) {
         k1 = (long)floor(hi) + 2;
         for (k = k0; k < k1; k++) {
             if (!clk_clip(poly, &clk_tmp, (ctl_real)k, a + CLK_EDGE, 1)) continue;
-            if (nk >= CLK_MAX_KEPT) {
+            if (!clk_clip(&clk_tmp, &clk_tmp2, (ctl_real)k, b - CLK_EDGE, 0)) continue;
+            if (nk < CLK_MAX_KEPT) {
+                clk_kept[nk++] = clk_tmp2;
+            } else { /* full: the new one replaces the widest in P if it is narrower */
+                uint8_t w = 0, q;
+                ctl_real widest = clk_period_spread(&clk_kept[0]);
+                for (q = 1; q < nk; q++) {
+                    ctl_real sq = clk_period_spread(&clk_kept[q]);
+                    if (sq >= widest) {
+                        widest = sq;
+                        w = q;
+                    }
+                }
                 clk_dropped_hyp++;
-                continue;
+                if (clk_period_spread(&clk_tmp2) < widest) {
+                    for (q = w; q + 1 < nk; q++) clk_kept[q] = clk_kept[q + 1];
+                    clk_kept[nk - 1] = clk_tmp2;
+                }
             }
-            if (clk_clip(&clk_tmp, &clk_kept[nk], (ctl_real)k, b - CLK_EDGE, 0)) nk++;
         }
     }
     if (nk == 0) { /* no clock explains this change: start again from it */

@@ -61,7 +61,7 @@ static int clocked_age(const float *obs, ctl_real *age) {
     ranges[1] = (ctl_real)obs[1] * (ctl_real)1e3;
     s.frame++;
     for (i = 0; i < 2; i++) {
-        ctl_real b = (ctl_real)n * LQR_T + (i ? CLK_WIN1 : CLK_WIN0), u, p;
+        ctl_real b = (ctl_real)n * LQR_T + (i ? CLK_WIN1 : CLK_WIN0), u = 0, p = 0;
         if (s.have_ranges && ranges[i] != s.ranges_mm[i]) clk_add_change(&clocks[i], b - LQR_T, b);
         known[i] = (uint8_t)clk_last_update(&clocks[i], b, &u, &p);
         if (known[i]) {
