@@ -44,6 +44,7 @@ from ballbeam_apps.controller_specs import (
     registered_controllers,
 )
 from ballbeam_apps.files import atomic_write, locked, remove_stale_temps, versions
+from controllers.base import C_LIBRARY_PREFIX
 
 __all__ = ["run_benchmark"]
 
@@ -150,7 +151,7 @@ def _validate(config: BenchmarkConfig) -> None:
                     f"policy file; valid controllers: {', '.join(sorted(registry))}, or a "
                     "policy file path"
                 )
-        elif spec not in registry:
+        elif spec not in registry and not spec.startswith(C_LIBRARY_PREFIX):
             raise BenchmarkError(
                 f"--controllers: unknown controller {spec!r}; valid controllers: "
                 f"{', '.join(sorted(registry))}, or a policy file path"

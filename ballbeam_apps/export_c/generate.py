@@ -17,21 +17,24 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 import ballbeam_env  # noqa: F401 - registers BallBeam-v0
 from ballbeam_apps.export_c.params_lqr import (
     CLOCK_CAPACITY,
     CLOCK_DEDUP,
+    c_array,
     c_number,
     lqr_definitions,
 )
 from ballbeam_apps.export_c.params_mlp import mlp_definitions
 from ballbeam_apps.files import atomic_write
+from ballbeam_env.rollout import run_episode
 from ballbeam_env.sensors import firmware as fwsensors
 from controllers import make_controller
+from controllers.c_library import CARD_FORMAT, CARD_NAME
 from controllers.firmware import FirmwareParams
 from controllers.firmware.avr import PI as FIRMWARE_PI
-from controllers.c_library import CARD_FORMAT, CARD_NAME
 from controllers.ppo import LearnedController
 from controllers.state_feedback import BenchStateFeedback
 
@@ -199,6 +202,7 @@ def export_c(controller: str, out: str | Path, env_kwargs: dict[str, Any] | None
         with resources.as_file(templates / name) as src:
             shutil.copyfile(src, out / name)
     _write(out / "ctl_params.h", header)
+    _write(out / "cycles_obs.h", cycles_frames(controller, kwargs))
     card = {
         "format": CARD_FORMAT,
         "controller": controller,
@@ -209,6 +213,50 @@ def export_c(controller: str, out: str | Path, env_kwargs: dict[str, Any] | None
     }
     _write(out / CARD_NAME, json.dumps(card, indent=1) + "\n")
     return out
+
+
+CYCLE_FRAMES = 150
+"""Frames of the recorded episode that ``make cycles`` times (3 s of the square test from its
+start, where the update clocks hold the most hypotheses)."""
+
+
+class _Recorder:
+    """A controller that records what it is given (the frames ``make cycles`` replays)."""
+
+    def __init__(self, ctrl: Any) -> None:
+        self.ctrl = ctrl
+        self.obs: list[np.ndarray] = []
+        self.x_ref: list[float] = []
+
+    def reset(self) -> None:
+        self.ctrl.reset()
+
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        self.obs.append(np.asarray(obs, dtype=np.float32).reshape(-1).copy())
+        self.x_ref.append(float(info["x_ref"]))
+        return self.ctrl.act(obs, info)
+
+
+def cycles_frames(controller: str, env_kwargs: dict[str, Any], frames: int = CYCLE_FRAMES) -> str:
+    """``cycles_obs.h``: the first ``frames`` observations and references of an episode of the
+    Python controller on the square test (reset seed 0), in flash, for the cycle count."""
+    env = gym.make("BallBeam-v0", **{"reference": "square", **env_kwargs})
+    try:
+        recorder = _Recorder(make_controller(controller, env))
+        run_episode(env, recorder, seed=0, steps=frames)
+    finally:
+        env.close()
+    obs, x_ref = recorder.obs, recorder.x_ref
+    return "\n".join(
+        [
+            "/* Written by `ballbeam export-c`: recorded frames for `make cycles`. */",
+            '#include "ctl_real.h"',
+            f"#define CYC_FRAMES {len(obs)}",
+            c_array("CYC_OBS", np.asarray(obs, dtype=np.float32), "float"),
+            c_array("CYC_XREF", np.asarray(x_ref, dtype=np.float32), "float"),
+            "",
+        ]
+    )
 
 
 def _write(path: Path, text: str) -> None:

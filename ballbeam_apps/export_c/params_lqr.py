@@ -21,7 +21,7 @@ __all__ = ["CLOCK_CAPACITY", "CLOCK_DEDUP", "c_array", "c_number", "lqr_definiti
 CLOCK_CAPACITY: dict[str, tuple[int, int, int]] = {
     # (hypotheses kept, vertices per polygon, polygons left by one change)
     "host": (64, 64, 192),
-    "avr": (4, 8, 5),
+    "avr": (3, 8, 4),
 }
 """The update clocks' fixed capacities. The host's hold everything the Python keeps (its
 ``max_hypotheses`` is 64; polygons reach ~40 vertices); the AVR's fit its 2 KB of RAM: in an
@@ -50,7 +50,7 @@ def c_array(name: str, values: np.ndarray, ctype: str = "ctl_real") -> str:
 
     def row(v: np.ndarray) -> str:
         if v.ndim == 1:
-            items = [repr(float(x)) if ctype == "ctl_real" else str(int(x)) for x in v]
+            items = [repr(float(x)) if ctype in ("ctl_real", "float") else str(int(x)) for x in v]
             return "{" + ", ".join(items) + "}"
         return "{" + ",\n    ".join(row(r) for r in v) + "}"
 

@@ -10,6 +10,7 @@ long clk_restarts, clk_dropped_hyp, clk_dropped_poly;
  * The narrowest CLK_MAX_HYP of them are kept. One scratch area serves both clocks. */
 static clk_poly clk_kept[CLK_MAX_KEPT];
 static clk_poly clk_tmp, clk_tmp2;
+static ctl_real clk_key[CLK_MAX_KEPT];
 
 void clk_reset(clk_clock *c) { c->count = 0; }
 
@@ -105,21 +106,21 @@ void clk_add_change(clk_clock *c, ctl_real a, ctl_real b) {
             if (!clk_clip(poly, &clk_tmp, (ctl_real)k, a + CLK_EDGE, 1)) continue;
             if (!clk_clip(&clk_tmp, &clk_tmp2, (ctl_real)k, b - CLK_EDGE, 0)) continue;
             if (nk < CLK_MAX_KEPT) {
+                clk_key[nk] = clk_period_spread(&clk_tmp2);
                 clk_kept[nk++] = clk_tmp2;
             } else { /* full: the new one replaces the widest in P if it is narrower */
                 uint8_t w = 0, q;
-                ctl_real widest = clk_period_spread(&clk_kept[0]);
-                for (q = 1; q < nk; q++) {
-                    ctl_real sq = clk_period_spread(&clk_kept[q]);
-                    if (sq >= widest) {
-                        widest = sq;
-                        w = q;
-                    }
-                }
+                ctl_real key = clk_period_spread(&clk_tmp2);
+                for (q = 1; q < nk; q++)
+                    if (clk_key[q] >= clk_key[w]) w = q;
                 clk_dropped_hyp++;
-                if (clk_period_spread(&clk_tmp2) < widest) {
-                    for (q = w; q + 1 < nk; q++) clk_kept[q] = clk_kept[q + 1];
+                if (key < clk_key[w]) {
+                    for (q = w; q + 1 < nk; q++) {
+                        clk_kept[q] = clk_kept[q + 1];
+                        clk_key[q] = clk_key[q + 1];
+                    }
                     clk_kept[nk - 1] = clk_tmp2;
+                    clk_key[nk - 1] = key;
                 }
             }
         }
@@ -131,12 +132,9 @@ void clk_add_change(clk_clock *c, ctl_real a, ctl_real b) {
     }
     if (nk > CLK_MAX_HYP) {
         /* keep the CLK_MAX_HYP narrowest in P, in their order (a stable sort, as Python's) */
-        ctl_real key[CLK_MAX_KEPT];
+        const ctl_real *key = clk_key;
         uint8_t order[CLK_MAX_KEPT], i, j;
-        for (i = 0; i < nk; i++) {
-            key[i] = clk_period_spread(&clk_kept[i]);
-            order[i] = i;
-        }
+        for (i = 0; i < nk; i++) order[i] = i;
         for (i = 1; i < nk; i++) { /* insertion sort: stable */
             uint8_t o = order[i];
             j = i;

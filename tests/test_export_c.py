@@ -1,0 +1,152 @@
+"""``ballbeam export-c``: the C port of lqr_fast against the Python, the AVR budgets.
+
+The host library is checked against the Python controller on the same observations (an
+episode of the Python controller replayed): in binary64 (``REAL=double``) the C port equals it
+to the last bit; in binary32 (the AVR's arithmetic) the rounding changes an action by less than
+1e-4 (1/25 of a Timer1 tick) except where a threshold flips (the dead-band compensator's push,
+one dead band, 0.0225). The benchmark scores the binary32 build with the AVR's capacities,
+the code that is flashed. The AVR builds are measured with avr-size and simavr.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import ballbeam_env  # noqa: F401
+from ballbeam_apps.export_c import export_c
+from ballbeam_env.rollout import run_episode
+from controllers import make_controller
+
+FLASH_BUDGET = 32256  # bytes: the Uno's flash less its bootloader
+RAM_BUDGET = 1536  # bytes of .data + .bss: 2 KB less room for the stack
+CYCLE_BUDGET = 160_000  # cycles per control step: 10 ms at 16 MHz, half the 20 ms loop
+
+TOOLS = ("cc", "make", "avr-gcc", "avr-size", "simavr")
+
+
+def _tools() -> None:
+    missing = [t for t in TOOLS if shutil.which(t) is None]
+    if missing:
+        pytest.fail(f"missing tools {missing}: bash scripts/system_packages.sh installs them")
+
+
+@pytest.fixture(scope="module")
+def export_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    _tools()
+    out = tmp_path_factory.mktemp("lqr_fast_c")
+    export_c("lqr_fast", out)
+    return out
+
+
+def _build(src: Path, dest: Path, *make_args: str) -> Path:
+    """A copy of the export built with ``make host ARGS`` (each build in its own folder)."""
+    shutil.copytree(src, dest)
+    subprocess.run(["make", "-C", str(dest), "host", *make_args], check=True, capture_output=True)
+    return dest
+
+
+@pytest.fixture(scope="module")
+def episode() -> list[tuple[np.ndarray, float, float]]:
+    """The Python lqr_fast's episode of the square test: (obs, x_ref, action) per frame."""
+    env = gym.make("BallBeam-v0", reference="square")
+    ctrl = make_controller("lqr_fast", env)
+    frames: list[tuple[np.ndarray, float, float]] = []
+
+    def act(obs: np.ndarray, info: dict) -> np.ndarray:
+        action = ctrl.act(obs, info)
+        frames.append((np.array(obs, dtype=np.float32), float(info["x_ref"]), float(action[0])))
+        return action
+
+    ctrl.reset()
+    run_episode(env, act, seed=0)
+    env.close()
+    assert len(frames) == 1500
+    return frames
+
+
+def _replay(folder: Path, frames: list[tuple[np.ndarray, float, float]]) -> np.ndarray:
+    env = gym.make("BallBeam-v0", reference="square")
+    ctrl = make_controller(f"c:{folder}", env)
+    ctrl.reset()
+    diff = np.array([float(ctrl.act(o, {"x_ref": r})[0]) - a for o, r, a in frames])
+    env.close()
+    return diff
+
+
+def test_binary64_build_equals_the_python_controller(export_dir, episode, tmp_path):
+    diff = _replay(_build(export_dir, tmp_path / "d", "REAL=double"), episode)
+    assert np.max(np.abs(diff)) <= 1e-9
+
+
+@pytest.mark.parametrize("capacity", ["host", "avr"])
+def test_binary32_build_within_its_rounding(export_dir, episode, tmp_path, capacity):
+    folder = _build(export_dir, tmp_path / capacity, f"CAPACITY={capacity}")
+    diff = np.abs(_replay(folder, episode))
+    flipped = diff > 1e-4
+    assert flipped.mean() <= 0.03, f"{flipped.sum()} of {diff.size} frames differ by > 1e-4"
+    assert diff.max() <= 0.03  # one dead-band push (4.5 µs = 0.0225) and a tick
+
+
+def test_benchmark_scores_within_five_percent(export_dir, tmp_path):
+    _build(export_dir, tmp_path / "lib", "CAPACITY=avr")
+    out = tmp_path / "bench"
+    subprocess.run(
+        [sys.executable, "-m", "ballbeam_apps.cli", "bench", "--controllers",
+         "lqr_fast,c:lib", "--scenarios", "square,random_steps", "--seeds", "2", "--jobs",
+         "1", "--no-video", "--no-progress", "--out", str(out)],
+        check=True, cwd=tmp_path, capture_output=True,
+    )  # fmt: skip
+    rows = json.loads((out / "benchmark.json").read_text())["summary"]
+    score = {(r["scenario"], r["controller"]): r for r in rows}
+    for scenario in ("square", "random_steps"):
+        py, c = score[(scenario, "lqr_fast")], score[(scenario, "c:lib")]
+        assert c["losses"] == py["losses"] == 0
+        ratio = c["mean_abs_error_mm"] / py["mean_abs_error_mm"]
+        assert abs(ratio - 1.0) <= 0.05, (scenario, ratio)
+
+
+def _avr_size(elf: Path) -> dict[str, int]:
+    text = subprocess.run(["avr-size", "-A", str(elf)], check=True, capture_output=True, text=True)
+    return {m[1]: int(m[2]) for m in re.finditer(r"^(\.\w+)\s+(\d+)", text.stdout, re.M) if m}
+
+
+def test_whole_firmware_fits_the_uno(export_dir):
+    subprocess.run(["make", "-C", str(export_dir), "avr"], check=True, capture_output=True)
+    size = _avr_size(export_dir / "build" / "controller.elf")
+    assert size[".text"] + size[".data"] <= FLASH_BUDGET
+    assert size[".data"] + size[".bss"] <= RAM_BUDGET
+
+
+def test_control_step_cycles_in_simavr(export_dir):
+    subprocess.run(["make", "-C", str(export_dir), "cycles"], check=True, capture_output=True)
+    run = subprocess.run(
+        ["simavr", "-m", "atmega328p", "-f", "16000000", "build/cycles.elf"],
+        cwd=export_dir, capture_output=True, text=True, timeout=600, check=False,
+    )  # fmt: skip
+    match = re.search(r"cycles max (\d+) mean (\d+) frames (\d+)", run.stdout + run.stderr)
+    assert match, run.stdout + run.stderr
+    worst, mean, frames = (int(g) for g in match.groups())
+    assert frames == 150
+    assert 0 < mean <= worst <= CYCLE_BUDGET
+
+
+def test_unsupported_controller_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="not supported"):
+        export_c("pd", tmp_path / "pd")
+
+
+def test_c_controller_needs_a_built_library(tmp_path):
+    export_c("lqr_fast", tmp_path / "x")
+    env = gym.make("BallBeam-v0")
+    with pytest.raises(FileNotFoundError, match="make -C"):
+        make_controller(f"c:{tmp_path / 'x'}", env)
+    env.close()
