@@ -34,9 +34,16 @@ static int clk_emit(clk_poly *out, uint8_t *m, ctl_real u, ctl_real p) {
 static int clk_clip(const clk_poly *in, clk_poly *out, ctl_real k, ctl_real bound, int above) {
     ctl_real side[CLK_MAX_VERT];
     uint8_t n = in->n, m = 0, i;
+    uint8_t inside = 0;
     for (i = 0; i < n; i++) {
         ctl_real s = in->v[i][0] + k * in->v[i][1] - bound;
         side[i] = above ? s : -s;
+        if (side[i] >= 0) inside++;
+    }
+    if (inside == 0) return 0; /* wholly outside */
+    if (inside == n) {         /* wholly inside: Sutherland-Hodgman gives it back as it is */
+        if (out != in) *out = *in;
+        return n >= 3;
     }
     for (i = 0; i < n; i++) {
         uint8_t j = (uint8_t)((i + 1) % n);
