@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # The Debian packages the project needs: libosmesa6 (headless OpenGL for the videos and the
-# rendering tests) and xvfb (a virtual X display: the test of render_mode="human"). Installs
-# the missing ones when run as root with apt-get; otherwise prints the command to run and
-# exits 1 if any is missing.
+# rendering tests), xvfb (a virtual X display: the test of render_mode="human"), gcc-avr,
+# avr-libc, binutils-avr and simavr (ballbeam export-c's AVR build and its avr-size and cycle
+# checks). Installs the missing ones when run as root with apt-get; otherwise prints the
+# command to run and exits 1 if any is missing.
 set -euo pipefail
-PACKAGES=(libosmesa6 xvfb)
+PACKAGES=(libosmesa6 xvfb gcc-avr avr-libc binutils-avr simavr)
 if ! command -v dpkg-query >/dev/null; then
     echo "not a Debian system: install OSMesa yourself for headless videos" >&2
     exit 0

@@ -4,8 +4,9 @@ The host library is checked against the Python controller on the same observatio
 episode of the Python controller replayed): in binary64 (``REAL=double``) the C port equals it
 to the last bit; in binary32 (the AVR's arithmetic) the rounding changes an action by less than
 1e-4 (1/25 of a Timer1 tick) on more than 92 % of the frames (measured: 94-95 %); on the
-others a threshold flipped (the dead-band compensator's push, one dead band, 0.0225). The benchmark scores the binary32 build with the AVR's capacities,
-the code that is flashed. The AVR builds are measured with avr-size and simavr.
+others a threshold flipped (the dead-band compensator's push, one dead band, 0.0225). The
+benchmark scores the binary32 build with the AVR's capacities, the code that is flashed. The
+AVR builds are measured with avr-size and simavr.
 """
 
 from __future__ import annotations
