@@ -12,7 +12,7 @@ MCU ?= atmega328p
 F_CPU ?= 16000000UL
 CC ?= cc
 AVR_CC ?= avr-gcc
-AVR_CFLAGS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -O2 -std=gnu99 -Wall -Wextra -ffunction-sections \
+AVR_CFLAGS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -Os -std=gnu99 -Wall -Wextra -ffunction-sections \
 	-fdata-sections -fno-fat-lto-objects -flto
 
 CAPACITY ?= host
