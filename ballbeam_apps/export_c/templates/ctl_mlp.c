@@ -18,7 +18,8 @@ static const mlp_layer layers[MLP_N_LAYERS + 1] = MLP_LAYER_TABLE;
 
 static int16_t hist[MLP_N_STACK][MLP_FRAME_DIM];
 static uint8_t empty = 1;
-static int16_t x[MLP_INPUTS];
+static int8_t x_hi[MLP_INPUTS];
+static uint8_t x_lo[MLP_INPUTS];
 static int8_t h[2][MLP_MAX_WIDTH];
 
 void mlp_reset(void) { empty = 1; }
@@ -44,25 +45,96 @@ static int8_t activate(float pre) {
 #endif
 }
 
+/* Dot products of n int8 weights read from flash (advancing *w) with RAM activations:
+ * signed x signed (dot_ss) and signed weight x unsigned byte (dot_su). On the AVR, a loop of
+ * ld, lpm, muls/mulsu and a 24-bit add: ~15 cycles a multiply-add (avr-gcc's own loop takes
+ * ~60, through its widening multiply routine). The sums fit 24 bits: 255 * 127 * 255. */
+#ifdef __AVR__
+static int32_t dot_ss(const int8_t *a, const int8_t **w, uint8_t n) {
+    uint8_t a0, a1, a2, zero, va, vw;
+    const int8_t *pw = *w;
+    __asm__ volatile(
+        "clr %[a0]\n\tclr %[a1]\n\tclr %[a2]\n\tclr %[z]\n"
+        "1:\n\t"
+        "ld %[va], %a[pa]+\n\t"
+        "lpm %[vw], Z+\n\t"
+        "muls %[va], %[vw]\n\t"
+        "add %[a0], r0\n\t"
+        "adc %[a1], r1\n\t"
+        "adc %[a2], %[z]\n\t"
+        "sbrc r1, 7\n\t"
+        "dec %[a2]\n\t"
+        "dec %[n]\n\t"
+        "brne 1b\n\t"
+        "clr r1\n"
+        : [a0] "=&r"(a0), [a1] "=&r"(a1), [a2] "=&r"(a2), [z] "=&r"(zero), [va] "=&a"(va),
+          [vw] "=&a"(vw), [pa] "+e"(a), "+z"(pw), [n] "+r"(n)
+        :
+        : "r0", "memory");
+    *w = pw;
+    return (int32_t)(((uint32_t)a2 << 16) | ((uint16_t)a1 << 8) | a0) << 8 >> 8;
+}
+
+static int32_t dot_su(const uint8_t *a, const int8_t **w, uint8_t n) {
+    uint8_t a0, a1, a2, zero, va, vw;
+    const int8_t *pw = *w;
+    __asm__ volatile(
+        "clr %[a0]\n\tclr %[a1]\n\tclr %[a2]\n\tclr %[z]\n"
+        "1:\n\t"
+        "ld %[va], %a[pa]+\n\t"
+        "lpm %[vw], Z+\n\t"
+        "mulsu %[vw], %[va]\n\t"
+        "add %[a0], r0\n\t"
+        "adc %[a1], r1\n\t"
+        "adc %[a2], %[z]\n\t"
+        "sbrc r1, 7\n\t"
+        "dec %[a2]\n\t"
+        "dec %[n]\n\t"
+        "brne 1b\n\t"
+        "clr r1\n"
+        : [a0] "=&r"(a0), [a1] "=&r"(a1), [a2] "=&r"(a2), [z] "=&r"(zero), [va] "=&a"(va),
+          [vw] "=&a"(vw), [pa] "+e"(a), "+z"(pw), [n] "+r"(n)
+        :
+        : "r0", "memory");
+    *w = pw;
+    return (int32_t)(((uint32_t)a2 << 16) | ((uint16_t)a1 << 8) | a0) << 8 >> 8;
+}
+#else
+static int32_t dot_ss(const int8_t *a, const int8_t **w, uint8_t n) {
+    int32_t acc = 0;
+    const int8_t *p = *w;
+    while (n--) acc += (int16_t)(*a++ * *p++);
+    *w = p;
+    return acc;
+}
+
+static int32_t dot_su(const uint8_t *a, const int8_t **w, uint8_t n) {
+    int32_t acc = 0;
+    const int8_t *p = *w;
+    while (n--) acc += (int16_t)(*a++ * *p++);
+    *w = p;
+    return acc;
+}
+#endif
+
 /* The network's output before clipping. */
 static float forward(void) {
-    uint8_t l, r, i, cur = 0;
+    uint8_t l, r, cur = 0;
     const mlp_layer *L = &layers[0];
     const int8_t *w = L->w;
-    for (r = 0; r < L->n_out; r++) { /* first layer: int16 inputs */
-        int32_t acc = 0;
-        for (i = 0; i < L->n_in; i++) acc += (int32_t)x[i] * CTL_RDB(*w++);
-        h[0][r] = activate((float)acc * CTL_RDF(L->s[r]) + CTL_RDF(L->b[r]));
+    for (r = 0; r < L->n_out; r++) {
+        /* first layer: int16 inputs as high (signed) and low (unsigned) bytes, so that each
+         * product is one 8 x 8 hardware multiply: x w = 256 (x_hi w) + x_lo w */
+        const int8_t *row = w;
+        int32_t acc_hi = dot_ss(x_hi, &row, L->n_in), acc_lo = dot_su(x_lo, &w, L->n_in);
+        h[0][r] = activate((float)(acc_hi * 256 + acc_lo) * CTL_RDF(L->s[r]) + CTL_RDF(L->b[r]));
     }
     for (l = 1; l <= MLP_N_LAYERS; l++) { /* then int8 activations; the last is the head */
         const int8_t *in = h[cur];
         L = &layers[l];
         w = L->w;
         for (r = 0; r < L->n_out; r++) {
-            int32_t acc = 0;
-            float pre;
-            for (i = 0; i < L->n_in; i++) acc += (int16_t)(in[i] * CTL_RDB(*w++));
-            pre = (float)acc * CTL_RDF(L->s[r]) + CTL_RDF(L->b[r]);
+            float pre = (float)dot_ss(in, &w, L->n_in) * CTL_RDF(L->s[r]) + CTL_RDF(L->b[r]);
             if (l == MLP_N_LAYERS) return pre;
             h[cur ^ 1][r] = activate(pre);
         }
@@ -87,7 +159,9 @@ float mlp_step(const float *obs, float base_action) {
     for (i = 0; i < MLP_INPUTS; i++) {
         int32_t v = ((int32_t)(&hist[0][0])[i] * CTL_RDL(MLP_NORM_GAIN[i]) +
                      CTL_RDL(MLP_NORM_OFFSET[i])) >> MLP_NORM_SHIFT;
-        x[i] = sat16(v);
+        int16_t q = sat16(v);
+        x_hi[i] = (int8_t)(q >> 8);
+        x_lo[i] = (uint8_t)(q & 0xFF);
     }
     a = forward();
     a = a < MLP_LOW ? MLP_LOW : (a > MLP_HIGH ? MLP_HIGH : a);
