@@ -29,6 +29,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--out", required=True, help="the folder to write")
     parser.add_argument(
+        "--input-bits",
+        type=int,
+        choices=(16, 8),
+        default=16,
+        help="a policy network's first-layer inputs: int16 (default) or int8 (half the "
+        "multiplies; steps of clip/127 of a standard deviation)",
+    )
+    parser.add_argument(
         "--env-kwargs",
         default="{}",
         help="BallBeam-v0's keyword arguments the controller is built for, as JSON "
@@ -47,7 +55,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not isinstance(env_kwargs, dict):
         raise SystemExit("ballbeam export-c: --env-kwargs must be a JSON object")
     try:
-        out = export_c(args.controller, args.out, env_kwargs)
+        out = export_c(args.controller, args.out, env_kwargs, input_bits=args.input_bits)
     except ValueError as exc:
         raise SystemExit(str(exc)) from exc
     print(f"wrote {out}: make -C {out} host (the controller step), make -C {out} avr (firmware)")

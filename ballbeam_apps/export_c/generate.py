@@ -27,7 +27,7 @@ from ballbeam_apps.export_c.params_lqr import (
     c_number,
     lqr_definitions,
 )
-from ballbeam_apps.export_c.params_mlp import mlp_definitions
+from ballbeam_apps.export_c.params_mlp import MLPSpec, mlp_definitions
 from ballbeam_apps.files import atomic_write
 from ballbeam_env.rollout import run_episode
 from ballbeam_env.sensors import firmware as fwsensors
@@ -57,9 +57,13 @@ TEMPLATES: tuple[str, ...] = (
 """The files copied as they are from the package's ``templates/``."""
 
 
-def _parts(ctrl: Any) -> tuple[BenchStateFeedback | None, LearnedController | None]:
+def _parts(ctrl: Any) -> tuple[BenchStateFeedback | None, LearnedController | MLPSpec | None]:
     if isinstance(ctrl, BenchStateFeedback):
         return ctrl, None
+    if isinstance(ctrl, MLPSpec):
+        if ctrl.residual_scale > 0:
+            raise ValueError("export-c: a residual MLPSpec needs its base; export the policy")
+        return None, ctrl
     if isinstance(ctrl, LearnedController):
         base = ctrl.base
         if base is not None and not isinstance(base, BenchStateFeedback):
@@ -109,7 +113,7 @@ def firmware_definitions(env: Any) -> list[str]:
     ]
 
 
-def params_header(ctrl: Any, env: Any) -> tuple[str, dict[str, Any]]:
+def params_header(ctrl: Any, env: Any, input_bits: int = 16) -> tuple[str, dict[str, Any]]:
     """``ctl_params.h`` for ``ctrl`` built on ``env``, and what it holds (for the card)."""
     lqr, policy = _parts(ctrl)
     macros = [
@@ -126,7 +130,7 @@ def params_header(ctrl: Any, env: Any) -> tuple[str, dict[str, Any]]:
     else:
         macros += ["#define CTL_HAS_LQR 0", "#define LQR_CLOCK 0"]
     if policy is not None:
-        m, a, mlp_info = mlp_definitions(policy)
+        m, a, mlp_info = mlp_definitions(policy, input_bits)
         macros += m
         arrays += a
         info["parts"].append("mlp")
@@ -170,18 +174,27 @@ def params_header(ctrl: Any, env: Any) -> tuple[str, dict[str, Any]]:
     return text, info
 
 
-def export_c(controller: str, out: str | Path, env_kwargs: dict[str, Any] | None = None) -> Path:
+def export_c(
+    controller: str | MLPSpec,
+    out: str | Path,
+    env_kwargs: dict[str, Any] | None = None,
+    input_bits: int = 16,
+) -> Path:
     """Write ``controller`` (a name or policy path) as C into ``out``; returns ``out``.
 
     Parameters
     ----------
-    controller : str
-        ``"lqr_fast"`` (or another LQR state feedback), ``"ppo"`` or a PPO policy file.
+    controller : str or MLPSpec
+        ``"lqr_fast"`` (or another LQR state feedback), ``"ppo"`` or a PPO policy file; or a
+        plain network as arrays (:class:`~ballbeam_apps.export_c.params_mlp.MLPSpec`).
     out : str or Path
         The folder to write (created; files of an earlier export are replaced).
     env_kwargs : dict, optional
         ``BallBeam-v0``'s keyword arguments the controller is built for (default: none, the
         UFPA bench with its sensor observation).
+    input_bits : {16, 8}
+        A policy network's first-layer inputs (:class:`~ballbeam_apps.export_c.params_mlp.
+        MLPSpec`); a spec given as ``controller`` has its own.
 
     Raises
     ------
@@ -191,8 +204,8 @@ def export_c(controller: str, out: str | Path, env_kwargs: dict[str, Any] | None
     kwargs = dict(env_kwargs or {})
     env = gym.make("BallBeam-v0", **kwargs)
     try:
-        ctrl = make_controller(controller, env)
-        header, info = params_header(ctrl, env)
+        ctrl = controller if isinstance(controller, MLPSpec) else make_controller(controller, env)
+        header, info = params_header(ctrl, env, input_bits)
     finally:
         env.close()
     out = Path(out)
@@ -202,10 +215,12 @@ def export_c(controller: str, out: str | Path, env_kwargs: dict[str, Any] | None
         with resources.as_file(templates / name) as src:
             shutil.copyfile(src, out / name)
     _write(out / "ctl_params.h", header)
-    _write(out / "cycles_obs.h", cycles_frames(controller, kwargs))
+    # A network given as arrays is timed on the frames lqr_fast sees (it has no episode).
+    recorded = "lqr_fast" if isinstance(controller, MLPSpec) else controller
+    _write(out / "cycles_obs.h", cycles_frames(recorded, kwargs))
     card = {
         "format": CARD_FORMAT,
-        "controller": controller,
+        "controller": controller if isinstance(controller, str) else "mlp",
         "env_id": "BallBeam-v0",
         "env_kwargs": kwargs,
         "obs_mode": "sensor",

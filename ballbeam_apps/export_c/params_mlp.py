@@ -8,12 +8,14 @@ statistics of :class:`controllers.ppo.LearnedController`. Software floats cost t
 - the history keeps each frame's values as int16 around a centre, per value of the frame
   (``frame_q``), over the range that normalisation does not clip at any stack position;
 - normalisation is one fixed-point affine map per input, ``x = (q a + b) >> 12``, to int16 in
-  steps of clip/32767 of the normalised value (``(obs − mean) / std``, clipped to ±clip);
+  steps of clip/32767 of the normalised value (``(obs − mean) / std``, clipped to ±clip), or
+  to int8 in steps of clip/127 (``input_bits=8``: half the first layer's multiplies);
 - weights are int8 with one scale per row (symmetric, max |w| → 127); the first layer
-  multiplies int16 inputs, the others int8 activations (tanh → Q7, ReLU → steps of its
-  layer's largest output on the export's reference episode); sums are int32;
-- each neuron's sum is scaled back and biased in float (one multiply-add), and the
-  activation is a 256-entry table over [−4, 4] (tanh) or a clamp (ReLU).
+  multiplies the int16 inputs as two bytes (two 8 × 8 hardware multiplies), the others the
+  int8 activations (tanh → Q7, ReLU → steps of 8/127); sums are int32 (24 bits on the AVR);
+- each neuron's sum is scaled and biased in float (one multiply-add, the scale and bias
+  folded into the activation's units offline), then the activation is a 256-entry table
+  over [−4, 4] (tanh) or a rounding clamp (ReLU).
 
 :class:`MLPSpec` holds what is exported, from a policy (:meth:`MLPSpec.from_policy`) or from
 arrays (a test's random network).
@@ -73,9 +75,12 @@ class MLPSpec:
     residual_scale: float = 0.0
     low: float = -1.0
     high: float = 1.0
+    input_bits: int = 16
+    """The first layer's inputs: int16 (steps of clip/32767 of a standard deviation) or int8
+    (clip/127: half the multiplies, the AVR's cycle budget for larger networks)."""
 
     @classmethod
-    def from_policy(cls, policy: Any) -> MLPSpec:
+    def from_policy(cls, policy: Any, input_bits: int = 16) -> MLPSpec:
         """The spec of a :class:`~controllers.ppo.LearnedController` on its NumPy actor."""
         actor = getattr(policy, "_actor", None)
         layout = policy.layout
@@ -106,6 +111,7 @@ class MLPSpec:
             scale=None if scale is None else np.asarray(scale, dtype=float),
             clip=clip,
             residual_scale=float(layout.residual_scale) if layout.base is not None else 0.0,
+            input_bits=input_bits,
         )
 
     @property
@@ -137,9 +143,14 @@ def _frame_ranges(spec: MLPSpec) -> tuple[np.ndarray, np.ndarray]:
     return 0.5 * (lo + hi), 0.5 * (hi - lo)
 
 
-def mlp_definitions(policy: Any) -> tuple[list[str], list[str], dict[str, Any]]:
-    """(macro lines, array lines, card info) of ``ctl_params.h`` for a policy or an MLPSpec."""
-    spec = policy if isinstance(policy, MLPSpec) else MLPSpec.from_policy(policy)
+def mlp_definitions(
+    policy: Any, input_bits: int = 16
+) -> tuple[list[str], list[str], dict[str, Any]]:
+    """(macro lines, array lines, card info) of ``ctl_params.h`` for a policy or an MLPSpec
+    (``input_bits`` applies to a policy; a spec has its own)."""
+    spec = policy if isinstance(policy, MLPSpec) else MLPSpec.from_policy(policy, input_bits)
+    if spec.input_bits not in (8, 16):
+        raise ValueError(f"export-c: input_bits={spec.input_bits!r}; allowed: 8, 16")
     if spec.activation not in ("Tanh", "ReLU"):
         raise ValueError(f"export-c: activation {spec.activation!r}; allowed: Tanh, ReLU")
     if not spec.layers:
@@ -152,7 +163,7 @@ def mlp_definitions(policy: Any) -> tuple[list[str], list[str], dict[str, Any]]:
     n, k = spec.n_stack, spec.frame_dim
     centre, half = _frame_ranges(spec)
     frame_step = half / 32767.0  # raw value per history count
-    x_step = spec.clip / 32767.0  # normalised value per input count
+    x_step = spec.clip / (32767.0 if spec.input_bits == 16 else 127.0)  # per input count
     mean = np.zeros(n * k) if spec.mean is None else spec.mean
     scale = np.ones(n * k) if spec.scale is None else spec.scale
     pos = np.arange(n * k) % k
@@ -167,6 +178,7 @@ def mlp_definitions(policy: Any) -> tuple[list[str], list[str], dict[str, Any]]:
         f"#define MLP_FRAME_DIM {k}",
         f"#define MLP_INPUTS {n * k}",
         f"#define MLP_N_LAYERS {len(spec.layers)}",
+        f"#define MLP_INPUT_BITS {spec.input_bits}",
         f"#define MLP_MAX_WIDTH {max(sizes[1:])}",
         f"#define MLP_RELU {int(spec.activation == 'ReLU')}",
         f"#define MLP_NORM_SHIFT {NORM_SHIFT}",
@@ -174,8 +186,6 @@ def mlp_definitions(policy: Any) -> tuple[list[str], list[str], dict[str, Any]]:
         f"#define MLP_RESIDUAL_SCALE {spec.residual_scale!r}f",
         f"#define MLP_LOW {spec.low!r}f",
         f"#define MLP_HIGH {spec.high!r}f",
-        f"#define MLP_TANH_STEPS_PER_UNIT {128.0 / TANH_RANGE!r}f",
-        f"#define MLP_RELU_STEP {RELU_RANGE / 127.0!r}f",
     ]
     arrays = [
         c_array("MLP_FRAME_CENTRE", centre, "float"),
@@ -187,12 +197,18 @@ def mlp_definitions(policy: Any) -> tuple[list[str], list[str], dict[str, Any]]:
     in_step = x_step
     act_step = 1.0 / 127.0 if spec.activation == "Tanh" else RELU_RANGE / 127.0
     layer_desc = []
+    n_layers = len(spec.layers)
     for i, (w, b) in enumerate([*spec.layers, spec.head]):
         q, s = _rows_int8(w)
+        gain, bias = s * in_step, np.asarray(b, dtype=float)
+        if i < n_layers and spec.activation == "Tanh":  # table steps, from its middle
+            gain, bias = gain * (128.0 / TANH_RANGE), bias * (128.0 / TANH_RANGE) + 128.0
+        elif i < n_layers:  # ReLU: int8 steps of RELU_RANGE / 127, rounded
+            gain, bias = gain * (127.0 / RELU_RANGE), bias * (127.0 / RELU_RANGE)
         arrays += [
             c_array(f"MLP_W{i}", q, "int8_t"),
-            c_array(f"MLP_S{i}", s * in_step, "float"),
-            c_array(f"MLP_B{i}", np.asarray(b, dtype=float), "float"),
+            c_array(f"MLP_S{i}", gain, "float"),
+            c_array(f"MLP_B{i}", bias, "float"),
         ]
         layer_desc.append(f"{{MLP_W{i}[0], MLP_S{i}, MLP_B{i}, {w.shape[1]}, {w.shape[0]}}}")
         in_step = act_step
@@ -205,7 +221,7 @@ def mlp_definitions(policy: Any) -> tuple[list[str], list[str], dict[str, Any]]:
         "multiply_adds": spec.multiply_adds,
         "activation": spec.activation,
         "weights": "int8 per row, in flash",
-        "inputs_fixed_point": f"int16, {x_step:.3g} of a standard deviation",
+        "inputs_fixed_point": f"int{spec.input_bits}, {x_step:.3g} of a standard deviation",
         "residual_scale": spec.residual_scale,
     }
     return macros, arrays, info

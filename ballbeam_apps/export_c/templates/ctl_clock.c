@@ -1,4 +1,6 @@
 /* controllers/sensor_clock.py's UpdateClock (see ctl_clock.h). */
+#include "ctl_params.h"
+#if CTL_HAS_LQR && LQR_CLOCK
 #include <math.h>
 #include <string.h>
 
@@ -192,3 +194,4 @@ int clk_last_update(const clk_clock *c, ctl_real t, ctl_real *update, ctl_real *
     *period = psum / total;
     return 1;
 }
+#endif

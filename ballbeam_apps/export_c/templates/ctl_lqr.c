@@ -3,12 +3,13 @@
  * with its reference model, command generator, backlash and dead-band compensators
  * (controllers/state_feedback/bench_controller.py). Same operations in the same order as the
  * Python; the numbers are in ctl_params.h, written by ballbeam export-c. */
+#include "ctl_params.h"
+#if CTL_HAS_LQR
 #include <math.h>
 #include <string.h>
 
 #include "ctl_clock.h"
 #include "ctl_lqr.h"
-#include "ctl_params.h"
 
 #define X_ 0
 #define V_ 1
@@ -235,3 +236,4 @@ float lqr_step(const float *obs, ctl_real r) {
     s.omega_c = omega;
     return (float)(sent / LQR_COMMAND_LIMIT);
 }
+#endif

@@ -9,8 +9,8 @@
 
 typedef struct {
     const int8_t *w; /* n_out rows of n_in, flash */
-    const float *s;  /* per row: weight scale times the input step, flash */
-    const float *b;  /* bias, flash */
+    const float *s;  /* per row: weight scale x input step, in the activation's units */
+    const float *b;  /* per row: bias in the activation's units (the head's: plain) */
     uint8_t n_in, n_out;
 } mlp_layer;
 
@@ -18,8 +18,10 @@ static const mlp_layer layers[MLP_N_LAYERS + 1] = MLP_LAYER_TABLE;
 
 static int16_t hist[MLP_N_STACK][MLP_FRAME_DIM];
 static uint8_t empty = 1;
-static int8_t x_hi[MLP_INPUTS];
+static int8_t x_hi[MLP_INPUTS]; /* the inputs (MLP_INPUT_BITS 8), or their high bytes */
+#if MLP_INPUT_BITS == 16
 static uint8_t x_lo[MLP_INPUTS];
+#endif
 static int8_t h[2][MLP_MAX_WIDTH];
 
 void mlp_reset(void) { empty = 1; }
@@ -33,13 +35,14 @@ static int16_t frame_q(float v, uint8_t j) {
     return (int16_t)lroundf(q);
 }
 
-static int8_t activate(float pre) {
+/* A neuron's output from its sum: the scale and bias are folded offline into the
+ * activation's own units (tanh: table steps, offset to the table's middle; ReLU: Q steps). */
+static int8_t activate(int32_t acc, float s, float b) {
+    float t = (float)acc * s + b;
 #if MLP_RELU
-    float q = pre / MLP_RELU_STEP;
-    if (q <= 0) return 0;
-    return q >= 127.0f ? 127 : (int8_t)lroundf(q);
+    if (t <= 0) return 0;
+    return t >= 127.0f ? 127 : (int8_t)(t + 0.5f);
 #else
-    float t = pre * MLP_TANH_STEPS_PER_UNIT + 128.0f;
     int16_t i = t <= 0 ? 0 : (t >= 255.0f ? 255 : (int16_t)t);
     return CTL_RDB(MLP_TANH[i]);
 #endif
@@ -75,6 +78,7 @@ static int32_t dot_ss(const int8_t *a, const int8_t **w, uint8_t n) {
     return (int32_t)(((uint32_t)a2 << 16) | ((uint16_t)a1 << 8) | a0) << 8 >> 8;
 }
 
+#if MLP_INPUT_BITS == 16
 static int32_t dot_su(const uint8_t *a, const int8_t **w, uint8_t n) {
     uint8_t a0, a1, a2, zero, va, vw;
     const int8_t *pw = *w;
@@ -99,6 +103,7 @@ static int32_t dot_su(const uint8_t *a, const int8_t **w, uint8_t n) {
     *w = pw;
     return (int32_t)(((uint32_t)a2 << 16) | ((uint16_t)a1 << 8) | a0) << 8 >> 8;
 }
+#endif
 #else
 static int32_t dot_ss(const int8_t *a, const int8_t **w, uint8_t n) {
     int32_t acc = 0;
@@ -108,6 +113,7 @@ static int32_t dot_ss(const int8_t *a, const int8_t **w, uint8_t n) {
     return acc;
 }
 
+#if MLP_INPUT_BITS == 16
 static int32_t dot_su(const uint8_t *a, const int8_t **w, uint8_t n) {
     int32_t acc = 0;
     const int8_t *p = *w;
@@ -115,6 +121,7 @@ static int32_t dot_su(const uint8_t *a, const int8_t **w, uint8_t n) {
     *w = p;
     return acc;
 }
+#endif
 #endif
 
 /* The network's output before clipping. */
@@ -125,18 +132,22 @@ static float forward(void) {
     for (r = 0; r < L->n_out; r++) {
         /* first layer: int16 inputs as high (signed) and low (unsigned) bytes, so that each
          * product is one 8 x 8 hardware multiply: x w = 256 (x_hi w) + x_lo w */
+#if MLP_INPUT_BITS == 16
         const int8_t *row = w;
         int32_t acc_hi = dot_ss(x_hi, &row, L->n_in), acc_lo = dot_su(x_lo, &w, L->n_in);
-        h[0][r] = activate((float)(acc_hi * 256 + acc_lo) * CTL_RDF(L->s[r]) + CTL_RDF(L->b[r]));
+        h[0][r] = activate(acc_hi * 256 + acc_lo, CTL_RDF(L->s[r]), CTL_RDF(L->b[r]));
+#else
+        h[0][r] = activate(dot_ss(x_hi, &w, L->n_in), CTL_RDF(L->s[r]), CTL_RDF(L->b[r]));
+#endif
     }
     for (l = 1; l <= MLP_N_LAYERS; l++) { /* then int8 activations; the last is the head */
         const int8_t *in = h[cur];
         L = &layers[l];
         w = L->w;
         for (r = 0; r < L->n_out; r++) {
-            float pre = (float)dot_ss(in, &w, L->n_in) * CTL_RDF(L->s[r]) + CTL_RDF(L->b[r]);
-            if (l == MLP_N_LAYERS) return pre;
-            h[cur ^ 1][r] = activate(pre);
+            int32_t acc = dot_ss(in, &w, L->n_in);
+            if (l == MLP_N_LAYERS) return (float)acc * CTL_RDF(L->s[r]) + CTL_RDF(L->b[r]);
+            h[cur ^ 1][r] = activate(acc, CTL_RDF(L->s[r]), CTL_RDF(L->b[r]));
         }
         cur ^= 1;
     }
@@ -159,9 +170,13 @@ float mlp_step(const float *obs, float base_action) {
     for (i = 0; i < MLP_INPUTS; i++) {
         int32_t v = ((int32_t)(&hist[0][0])[i] * CTL_RDL(MLP_NORM_GAIN[i]) +
                      CTL_RDL(MLP_NORM_OFFSET[i])) >> MLP_NORM_SHIFT;
+#if MLP_INPUT_BITS == 16
         int16_t q = sat16(v);
         x_hi[i] = (int8_t)(q >> 8);
         x_lo[i] = (uint8_t)(q & 0xFF);
+#else
+        x_hi[i] = (int8_t)(v > 127 ? 127 : (v < -127 ? -127 : v));
+#endif
     }
     a = forward();
     a = a < MLP_LOW ? MLP_LOW : (a > MLP_HIGH ? MLP_HIGH : a);
