@@ -14,8 +14,8 @@ statistics of :class:`controllers.ppo.LearnedController`. Software floats cost t
   multiplies the int16 inputs as two bytes (two 8 × 8 hardware multiplies), the others the
   int8 activations (tanh → Q7, ReLU → steps of 8/127); sums are int32 (24 bits on the AVR);
 - each neuron's sum is scaled and biased in float (one multiply-add, the scale and bias
-  folded into the activation's units offline), then the activation is a 256-entry table
-  over [−4, 4] (tanh) or a rounding clamp (ReLU).
+  folded into the activation's units offline), then the activation is a table
+  over [−4, 4] (tanh, 1024 steps) or a rounding clamp (ReLU).
 
 :class:`MLPSpec` holds what is exported, from a policy (:meth:`MLPSpec.from_policy`) or from
 arrays (a test's random network).
@@ -35,7 +35,9 @@ __all__ = ["MLPSpec", "mlp_definitions", "NORM_SHIFT", "TANH_RANGE"]
 NORM_SHIFT = 12
 """Fractional bits of the normalisation's fixed-point gains."""
 TANH_RANGE = 4.0
-"""tanh's table spans [−4, 4] in 256 steps (tanh(4) = 0.9993: 127 in Q7)."""
+"""tanh's table spans [−4, 4] (tanh(4) = 0.9993: 127 in Q7) ..."""
+TANH_STEPS = 1024
+"""... in 1024 steps of 1/128 (1 KB of flash): the table's own error ≤ 1/256."""
 RELU_RANGE = 8.0
 """A ReLU layer's outputs are int8 steps of RELU_RANGE/127 (its inputs' std units)."""
 
@@ -179,6 +181,7 @@ def mlp_definitions(
         f"#define MLP_INPUTS {n * k}",
         f"#define MLP_N_LAYERS {len(spec.layers)}",
         f"#define MLP_INPUT_BITS {spec.input_bits}",
+        f"#define MLP_TANH_STEPS {TANH_STEPS}",
         f"#define MLP_MAX_WIDTH {max(sizes[1:])}",
         f"#define MLP_RELU {int(spec.activation == 'ReLU')}",
         f"#define MLP_NORM_SHIFT {NORM_SHIFT}",
@@ -202,7 +205,8 @@ def mlp_definitions(
         q, s = _rows_int8(w)
         gain, bias = s * in_step, np.asarray(b, dtype=float)
         if i < n_layers and spec.activation == "Tanh":  # table steps, from its middle
-            gain, bias = gain * (128.0 / TANH_RANGE), bias * (128.0 / TANH_RANGE) + 128.0
+            per_unit = TANH_STEPS / (2.0 * TANH_RANGE)
+            gain, bias = gain * per_unit, bias * per_unit + TANH_STEPS / 2
         elif i < n_layers:  # ReLU: int8 steps of RELU_RANGE / 127, rounded
             gain, bias = gain * (127.0 / RELU_RANGE), bias * (127.0 / RELU_RANGE)
         arrays += [
@@ -212,7 +216,8 @@ def mlp_definitions(
         ]
         layer_desc.append(f"{{MLP_W{i}[0], MLP_S{i}, MLP_B{i}, {w.shape[1]}, {w.shape[0]}}}")
         in_step = act_step
-    tanh_table = np.round(127.0 * np.tanh((np.arange(256) - 127.5) * TANH_RANGE / 128.0))
+    centres = (np.arange(TANH_STEPS) + 0.5 - TANH_STEPS / 2) * (2.0 * TANH_RANGE / TANH_STEPS)
+    tanh_table = np.round(127.0 * np.tanh(centres))
     arrays.append(c_array("MLP_TANH", tanh_table, "int8_t"))
     macros.append(f"#define MLP_LAYER_TABLE {{{', '.join(layer_desc)}}}")
     info = {

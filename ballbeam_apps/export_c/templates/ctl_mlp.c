@@ -43,7 +43,7 @@ static int8_t activate(int32_t acc, float s, float b) {
     if (t <= 0) return 0;
     return t >= 127.0f ? 127 : (int8_t)(t + 0.5f);
 #else
-    int16_t i = t <= 0 ? 0 : (t >= 255.0f ? 255 : (int16_t)t);
+    int16_t i = t <= 0 ? 0 : (t >= MLP_TANH_STEPS - 1 ? MLP_TANH_STEPS - 1 : (int16_t)t);
     return CTL_RDB(MLP_TANH[i]);
 #endif
 }
