@@ -27,6 +27,7 @@ from ballbeam_apps.export_c import export_c
 from ballbeam_apps.export_c.params_mlp import MLPSpec
 from ballbeam_env.rollout import run_episode
 from controllers import make_controller
+from controllers.base import is_policy_path
 from controllers.ppo import LearnedController, ObsLayout
 
 FLASH_BUDGET = 32256  # bytes: the Uno's flash less its bootloader
@@ -257,3 +258,26 @@ def test_plain_mlp_fits_the_uno(tmp_path):
     assert size[".data"] + size[".bss"] <= RAM_BUDGET
     worst, _ = _cycles(folder)
     assert worst <= CYCLE_BUDGET
+
+
+def test_command_line_writes_the_folder(tmp_path):
+    run = subprocess.run(
+        [sys.executable, "-m", "ballbeam_apps.cli", "export-c", "--controller", "lqr_fast",
+         "--out", "lqr"],
+        cwd=tmp_path, capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    assert "make -C lqr host" in run.stdout
+    for name in ("Makefile", "ctl_params.h", "firmware.c", "controller.json", "cycles_obs.h"):
+        assert (tmp_path / "lqr" / name).is_file()
+    refused = subprocess.run(
+        [sys.executable, "-m", "ballbeam_apps.cli", "export-c", "--controller", "pd",
+         "--out", "pd"],
+        cwd=tmp_path, capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert refused.returncode != 0
+    assert "not supported" in refused.stderr
+
+
+def test_c_spec_is_not_a_policy_path():
+    assert not is_policy_path("c:some/dir")
+    assert is_policy_path("some/dir/model.zip")
