@@ -130,24 +130,55 @@ def test_whole_firmware_fits_the_uno(export_dir):
     assert size[".data"] + size[".bss"] <= RAM_BUDGET
 
 
-def _cycles(folder: Path) -> tuple[int, int]:
-    """(worst, mean) cycles of ctl_step over the recorded frames, in simavr."""
+def _simavr(folder: Path) -> tuple[int, int, np.ndarray]:
+    """(worst, mean) cycles of ctl_step over the recorded frames in simavr, and its actions."""
     subprocess.run(["make", "-C", str(folder), "cycles"], check=True, capture_output=True)
     run = subprocess.run(
         ["simavr", "-m", "atmega328p", "-f", "16000000", "build/cycles.elf"],
         cwd=folder, capture_output=True, text=True, timeout=600, check=False,
     )  # fmt: skip
-    match = re.search(r"cycles max (\d+) mean (\d+) frames (\d+)", run.stdout + run.stderr)
-    assert match, run.stdout + run.stderr
+    out = run.stdout + run.stderr
+    match = re.search(r"cycles max (\d+) mean (\d+) frames (\d+)", out)
+    assert match, out
     worst, mean, frames = (int(g) for g in match.groups())
-    assert frames == 150
+    actions = np.array([int(v) for v in re.findall(r"a (-?\d+)", out)]) / 1e6
+    assert frames == actions.size == 150
     assert 0 < mean <= worst
-    return worst, mean
+    return worst, mean, actions
 
 
-def test_control_step_cycles_in_simavr(export_dir):
-    worst, _ = _cycles(export_dir)
+def _recorded(folder: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The frames ``make cycles`` replays (cycles_obs.h): observations and references."""
+    text = (folder / "cycles_obs.h").read_text()
+
+    def array(name: str) -> np.ndarray:
+        body = text[text.index(f"{name}[") :]
+        body = body[body.index("=") + 1 : body.index(";")]
+        return np.array(re.findall(r"[-+]?\d[\d.eE+-]*", body), dtype=np.float32)
+
+    x_ref = array("CYC_XREF")
+    return array("CYC_OBS").reshape(x_ref.size, -1), x_ref
+
+
+def _avr_equals_host(folder: Path, tmp_path: Path, avr_actions: np.ndarray) -> None:
+    """The AVR build's actions are the host library's (CAPACITY=avr) on the same frames, to
+    the printed millionth: the AVR's binary32 arithmetic is the host's."""
+    host = _build(folder, tmp_path / "host_avr_capacity", "CAPACITY=avr")
+    env = gym.make("BallBeam-v0")
+    ctrl = make_controller(f"c:{host}", env)
+    ctrl.reset()
+    obs, x_ref = _recorded(folder)
+    actions = np.array(
+        [float(ctrl.act(o, {"x_ref": float(r)})[0]) for o, r in zip(obs, x_ref, strict=True)]
+    )
+    env.close()
+    assert np.max(np.abs(actions - avr_actions)) <= 1e-6
+
+
+def test_control_step_cycles_in_simavr(export_dir, tmp_path):
+    worst, _, actions = _simavr(export_dir)
     assert worst <= CYCLE_BUDGET
+    _avr_equals_host(export_dir, tmp_path, actions)
 
 
 def test_unsupported_controller_is_refused(tmp_path):
@@ -247,17 +278,19 @@ def test_shipped_residual_policy_network_within_its_quantisation(tmp_path):
     assert np.max(np.abs(diff)) <= 1e-3
 
 
-def test_plain_mlp_fits_the_uno(tmp_path):
-    """A plain policy of issue size (96 inputs, 2 x 32 tanh, int8 inputs) in the firmware:
-    flash, RAM and the cycle budget."""
+@pytest.mark.parametrize("input_bits", [16, 8])
+def test_plain_mlp_fits_the_uno(tmp_path, input_bits):
+    """A plain policy of 96 inputs and 2 x 32 tanh in the firmware: flash, RAM and the cycle
+    budget, and the AVR's assembly dot products compute what the host's C does."""
     _tools()
-    folder = export_c(_random_spec((32, 32), 8), tmp_path / "mlp8")
+    folder = export_c(_random_spec((32, 32), input_bits), tmp_path / "mlp")
     subprocess.run(["make", "-C", str(folder), "avr"], check=True, capture_output=True)
     size = _avr_size(folder / "build" / "controller.elf")
     assert size[".text"] + size[".data"] <= FLASH_BUDGET
     assert size[".data"] + size[".bss"] <= RAM_BUDGET
-    worst, _ = _cycles(folder)
+    worst, _, actions = _simavr(folder)
     assert worst <= CYCLE_BUDGET
+    _avr_equals_host(folder, tmp_path, actions)
 
 
 def test_command_line_writes_the_folder(tmp_path):

@@ -18,9 +18,10 @@ static const mlp_layer layers[MLP_N_LAYERS + 1] = MLP_LAYER_TABLE;
 
 static int16_t hist[MLP_N_STACK][MLP_FRAME_DIM];
 static uint8_t empty = 1;
-static int8_t x_hi[MLP_INPUTS]; /* the inputs (MLP_INPUT_BITS 8), or their high bytes */
 #if MLP_INPUT_BITS == 16
-static uint8_t x_lo[MLP_INPUTS];
+static int16_t x[MLP_INPUTS]; /* the normalised inputs (little-endian: low byte first) */
+#else
+static int8_t x[MLP_INPUTS];
 #endif
 static int8_t h[2][MLP_MAX_WIDTH];
 
@@ -40,16 +41,16 @@ static int16_t frame_q(float v, uint8_t j) {
 static int8_t activate(int32_t acc, float s, float b) {
     float t = (float)acc * s + b;
 #if MLP_RELU
-    if (t <= 0) return 0;
-    return t >= 127.0f ? 127 : (int8_t)(t + 0.5f);
+    int32_t i = (int32_t)(t + 0.5f); /* rounded (t > -0.5); clamped in integers */
+    return i <= 0 ? 0 : (i >= 127 ? 127 : (int8_t)i);
 #else
-    int16_t i = t <= 0 ? 0 : (t >= MLP_TANH_STEPS - 1 ? MLP_TANH_STEPS - 1 : (int16_t)t);
-    return CTL_RDB(MLP_TANH[i]);
+    int32_t i = (int32_t)t; /* the table's step (toward zero: t < 1 gives the first) */
+    return CTL_RDB(MLP_TANH[i <= 0 ? 0 : (i >= MLP_TANH_STEPS - 1 ? MLP_TANH_STEPS - 1 : i)]);
 #endif
 }
 
 /* Dot products of n int8 weights read from flash (advancing *w) with RAM activations:
- * signed x signed (dot_ss) and signed weight x unsigned byte (dot_su). On the AVR, a loop of
+ * int8 x int8 (dot_ss) and int16 x int8 (dot_16). On the AVR, a loop of
  * ld, lpm, muls/mulsu and a 24-bit add: ~15 cycles a multiply-add (avr-gcc's own loop takes
  * ~60, through its widening multiply routine). The sums fit 24 bits: 255 * 127 * 255. */
 #ifdef __AVR__
@@ -79,29 +80,42 @@ static int32_t dot_ss(const int8_t *a, const int8_t **w, uint8_t n) {
 }
 
 #if MLP_INPUT_BITS == 16
-static int32_t dot_su(const uint8_t *a, const int8_t **w, uint8_t n) {
-    uint8_t a0, a1, a2, zero, va, vw;
+/* int16 inputs (low byte unsigned, high byte signed) times int8 weights: two hardware
+ * multiplies an input, one weight read; a 32-bit sum. */
+static int32_t dot_16(const int16_t *a, const int8_t **w, uint8_t n) {
+    uint8_t a0, a1, a2, a3, zero, lo, hi, vw;
     const int8_t *pw = *w;
     __asm__ volatile(
-        "clr %[a0]\n\tclr %[a1]\n\tclr %[a2]\n\tclr %[z]\n"
+        "clr %[a0]\n\tclr %[a1]\n\tclr %[a2]\n\tclr %[a3]\n\tclr %[z]\n"
         "1:\n\t"
-        "ld %[va], %a[pa]+\n\t"
+        "ld %[lo], %a[pa]+\n\t"
+        "ld %[hi], %a[pa]+\n\t"
         "lpm %[vw], Z+\n\t"
-        "mulsu %[vw], %[va]\n\t"
+        "mulsu %[vw], %[lo]\n\t"
         "add %[a0], r0\n\t"
         "adc %[a1], r1\n\t"
         "adc %[a2], %[z]\n\t"
+        "adc %[a3], %[z]\n\t"
+        "sbrs r1, 7\n\t"
+        "rjmp 2f\n\t"
+        "subi %[a2], 1\n\t"
+        "sbc %[a3], %[z]\n"
+        "2:\n\t"
+        "muls %[hi], %[vw]\n\t"
+        "add %[a1], r0\n\t"
+        "adc %[a2], r1\n\t"
+        "adc %[a3], %[z]\n\t"
         "sbrc r1, 7\n\t"
-        "dec %[a2]\n\t"
+        "dec %[a3]\n\t"
         "dec %[n]\n\t"
         "brne 1b\n\t"
         "clr r1\n"
-        : [a0] "=&r"(a0), [a1] "=&r"(a1), [a2] "=&r"(a2), [z] "=&r"(zero), [va] "=&a"(va),
-          [vw] "=&a"(vw), [pa] "+e"(a), "+z"(pw), [n] "+r"(n)
+        : [a0] "=&d"(a0), [a1] "=&d"(a1), [a2] "=&d"(a2), [a3] "=&r"(a3), [z] "=&r"(zero),
+          [lo] "=&a"(lo), [hi] "=&a"(hi), [vw] "=&a"(vw), [pa] "+e"(a), "+z"(pw), [n] "+r"(n)
         :
         : "r0", "memory");
     *w = pw;
-    return (int32_t)(((uint32_t)a2 << 16) | ((uint16_t)a1 << 8) | a0) << 8 >> 8;
+    return (int32_t)(((uint32_t)a3 << 24) | ((uint32_t)a2 << 16) | ((uint16_t)a1 << 8) | a0);
 }
 #endif
 #else
@@ -114,10 +128,10 @@ static int32_t dot_ss(const int8_t *a, const int8_t **w, uint8_t n) {
 }
 
 #if MLP_INPUT_BITS == 16
-static int32_t dot_su(const uint8_t *a, const int8_t **w, uint8_t n) {
+static int32_t dot_16(const int16_t *a, const int8_t **w, uint8_t n) {
     int32_t acc = 0;
     const int8_t *p = *w;
-    while (n--) acc += (int16_t)(*a++ * *p++);
+    while (n--) acc += (int32_t)*a++ * *p++;
     *w = p;
     return acc;
 }
@@ -130,14 +144,11 @@ static float forward(void) {
     const mlp_layer *L = &layers[0];
     const int8_t *w = L->w;
     for (r = 0; r < L->n_out; r++) {
-        /* first layer: int16 inputs as high (signed) and low (unsigned) bytes, so that each
-         * product is one 8 x 8 hardware multiply: x w = 256 (x_hi w) + x_lo w */
+        /* first layer: the inputs (int16 or int8) */
 #if MLP_INPUT_BITS == 16
-        const int8_t *row = w;
-        int32_t acc_hi = dot_ss(x_hi, &row, L->n_in), acc_lo = dot_su(x_lo, &w, L->n_in);
-        h[0][r] = activate(acc_hi * 256 + acc_lo, CTL_RDF(L->s[r]), CTL_RDF(L->b[r]));
+        h[0][r] = activate(dot_16(x, &w, L->n_in), CTL_RDF(L->s[r]), CTL_RDF(L->b[r]));
 #else
-        h[0][r] = activate(dot_ss(x_hi, &w, L->n_in), CTL_RDF(L->s[r]), CTL_RDF(L->b[r]));
+        h[0][r] = activate(dot_ss(x, &w, L->n_in), CTL_RDF(L->s[r]), CTL_RDF(L->b[r]));
 #endif
     }
     for (l = 1; l <= MLP_N_LAYERS; l++) { /* then int8 activations; the last is the head */
@@ -171,11 +182,9 @@ float mlp_step(const float *obs, float base_action) {
         int32_t v = ((int32_t)(&hist[0][0])[i] * CTL_RDL(MLP_NORM_GAIN[i]) +
                      CTL_RDL(MLP_NORM_OFFSET[i])) >> MLP_NORM_SHIFT;
 #if MLP_INPUT_BITS == 16
-        int16_t q = sat16(v);
-        x_hi[i] = (int8_t)(q >> 8);
-        x_lo[i] = (uint8_t)(q & 0xFF);
+        x[i] = sat16(v);
 #else
-        x_hi[i] = (int8_t)(v > 127 ? 127 : (v < -127 ? -127 : v));
+        x[i] = (int8_t)(v > 127 ? 127 : (v < -127 ? -127 : v));
 #endif
     }
     a = forward();

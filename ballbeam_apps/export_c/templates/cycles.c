@@ -1,7 +1,8 @@
 /* Cycles per control step, for simavr: ctl_step over the frames of cycles_obs.h (a recorded
  * episode of the Python controller), each timed by Timer1 at the CPU clock (prescaler 1, its
- * overflows counted), the maximum and the mean written to the UART as
- * "cycles max N mean M frames F", then the CPU sleeps with interrupts off (simavr exits). */
+ * overflows counted). Each frame's action goes to the UART as "a N" (millionths), then the
+ * maximum and the mean as "cycles max N mean M frames F"; the CPU then sleeps with interrupts
+ * off (simavr exits). */
 #include <avr/interrupt.h>
 #include <avr/io.h>
 #include <avr/sleep.h>
@@ -46,7 +47,7 @@ int main(void) {
     sei();
     ctl_reset();
     for (f = 0; f < CYC_FRAMES; f++) {
-        float obs[CTL_OBS_DIM];
+        float obs[CTL_OBS_DIM], action;
         unsigned long cycles;
         uint8_t i;
         for (i = 0; i < CTL_OBS_DIM; i++) obs[i] = pgm_read_float(&CYC_OBS[f][i]);
@@ -55,7 +56,7 @@ int main(void) {
         TCNT1 = 0;
         TIFR1 = 1 << TOV1;
         sei();
-        (void)ctl_step(obs, pgm_read_float(&CYC_XREF[f]));
+        action = ctl_step(obs, pgm_read_float(&CYC_XREF[f]));
         cli();
         cycles = TCNT1;
         if (TIFR1 & (1 << TOV1)) { /* an overflow not yet counted */
@@ -67,6 +68,13 @@ int main(void) {
         sei();
         total += cycles;
         if (cycles > worst) worst = cycles;
+        put_text("a ");  /* the action in millionths, to compare with the host library's */
+        if (action < 0) {
+            put('-');
+            action = -action;
+        }
+        put_ulong((unsigned long)(action * 1e6f + 0.5f));
+        put_text("\r\n");
     }
     put_text("cycles max ");
     put_ulong(worst);
