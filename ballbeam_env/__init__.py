@@ -33,6 +33,7 @@ except importlib.metadata.PackageNotFoundError:  # pragma: no cover - a bare sou
 register(
     id="BallBeam-v0",
     entry_point="ballbeam_env.env:BallBeamEnv",
+    vector_entry_point="ballbeam_env.vector:BallBeamVectorEnv",
     max_episode_steps=1500,
     reward_threshold=1280.0,
 )
@@ -44,6 +45,7 @@ register(
 register(
     id="BallBeamQuanser-v0",
     entry_point="ballbeam_env.env:BallBeamEnv",
+    vector_entry_point="ballbeam_env.vector:BallBeamVectorEnv",
     kwargs={"preset": "quanser", "servo": "srv02", "sensor": "track"},
     max_episode_steps=15000,
     reward_threshold=13830.0,

@@ -354,6 +354,7 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
         self._last_action = 0.0
         self._action_clipped = 0
         self._x_ref = 0.0
+        self._obs_raw: np.ndarray | float | tuple[float, float] | None = None
         self._randomization_info: dict[str, float] = {}
 
     # --- MujocoEnv hooks -----------------------------------------------------------------------
@@ -433,6 +434,12 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         check_installed()  # user code may have replaced MuJoCo's control callback: put it back
+        value = self._begin_frame(self.checked_action(action))
+        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
+        return self._end_frame(value)
+
+    def checked_action(self, action: object) -> float:
+        """The action as a float in [-1, 1] (clipped and counted); ValueError for a bad one."""
         a = real_array("action", action, _ACTION)
         if a.shape not in ((1,), ()):
             raise ValueError(f"action has shape {a.shape}; expected (1,) (or a scalar)")
@@ -442,23 +449,38 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
             raise ValueError(
                 f"action={value!r} must be finite (a fraction of {full_scale} in [-1, 1])"
             )
+        return self._clip(value)
+
+    def _clip(self, value: float) -> float:
+        """A finite action clipped to [-1, 1], counted in ``info["action_clipped"]``."""
         if not -1.0 <= value <= 1.0:
             self._action_clipped += 1
             value = min(max(value, -1.0), 1.0)
-        theta_cmd = value * self.command_limit
-        physics = self.physics
+        return value
+
+    # A step is _begin_frame (sample, command, forces), the frame's physics (mj_step of
+    # frame_skip substeps, which ballbeam_env.vector runs from worker threads: the servo's
+    # state is in the data) and _end_frame (observe, reward, episode ends).
+    def _begin_frame(self, value: float) -> float:
+        """Before the frame's physics: the UFPA bench samples its windows at the start of the
+        frame, the servo is commanded, the rolling resistance set. ``value``: a checked action."""
         # The UFPA bench: the windows at the start of this frame; the BB01: the DAQ at its end.
-        obs_raw = self._sample() if self._sense_first else None
-        self.servo.command_angle(theta_cmd)
-        self._simulate_frame()
-        if not self._sense_first:
-            obs_raw = self._sample()
+        self._obs_raw = self._sample() if self._sense_first else None
+        self.servo.command_angle(value * self.command_limit)
+        self._apply_forces()
+        return value
+
+    def _end_frame(self, value: float) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """After the frame's physics: observation, reward, episode ends, info."""
+        physics = self.physics
+        obs_raw = self._obs_raw if self._sense_first else self._sample()
+        self._obs_raw = None
         self._x_ref = self.reference(physics.time)
         obs, self._last_readings = self._observe(obs_raw, last_action=value)
         x = physics.ball_position()
         reward, reward_info = self._get_rew(value, x)
         self._last_action = value
-        self._theta_cmd = theta_cmd
+        self._theta_cmd = value * self.command_limit
 
         terminated, truncated = False, False
         info = self._step_info(x)
@@ -472,12 +494,14 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
             info["physics_warnings"] = physics.warnings()
         return obs, reward, terminated, truncated, info
 
-    def _simulate_frame(self) -> None:
-        physics = self.physics
+    def _apply_forces(self) -> None:
         # Rolling resistance: a force against the ball's motion along the beam, refreshed once
         # per frame (it changes the ball's speed by < 1e-3 m/s within a frame).
         if self.rolling_resistance > 0.0:
-            physics.apply_rolling_resistance(self.rolling_resistance)
+            self.physics.apply_rolling_resistance(self.rolling_resistance)
+
+    def _simulate_frame(self) -> None:
+        self._apply_forces()
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
 
     # --- observation ---------------------------------------------------------------------------

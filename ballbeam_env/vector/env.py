@@ -1,0 +1,253 @@
+"""``BallBeamVectorEnv``: N benches in one process, a Gymnasium 1.x ``VectorEnv``.
+
+``gymnasium.make_vec("BallBeam-v0", num_envs=N, vectorization_mode="vector_entry_point",
+**env_kwargs)`` (and ``BallBeamQuanser-v0``) builds it. Each bench is a
+:class:`~ballbeam_env.env.BallBeamEnv` of its own (its own model, so that domain randomisation
+is per bench, and its own data, which carries its servo's state), stepped with the single env's
+own code, so a vector step is bit-identical to N single envs given the same seeds and actions.
+Worker threads (``workers``, default: all cores) each run whole bench-steps of their share of
+the benches: MuJoCo releases the GIL inside ``mj_step``, so one thread's physics overlaps
+another's Python.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import mujoco
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ballbeam_env.callbacks import check_installed
+from ballbeam_env.checks import positive_int
+from ballbeam_env.env import BallBeamEnv
+from ballbeam_env.vector.workers import Workers
+
+__all__ = ["AUTORESET_MODES", "BallBeamVectorEnv"]
+
+AUTORESET_MODES = tuple(AutoresetMode)
+"""All three of Gymnasium's: NEXT_STEP (the default), SAME_STEP (what SB3 expects), DISABLED."""
+
+
+class BallBeamVectorEnv(VectorEnv):
+    """``num_envs`` benches stepped together, full flaws, every observation mode.
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of benches.
+    workers : int, optional
+        Threads that step the benches (default: the cores this process may use; 1: all in the
+        calling thread, one core). At most ``num_envs`` are used.
+    max_episode_steps : int, optional
+        Truncate an episode after this many steps, as ``gymnasium.make``'s ``TimeLimit``
+        (``make_vec`` passes the registration's: 1500, the BB01 15000). None: no limit.
+    autoreset_mode : gymnasium.vector.AutoresetMode or its value, default NEXT_STEP
+        ``NEXT_STEP``: the step after an episode's end resets that bench (reward 0, not done).
+        ``SAME_STEP``: the bench is reset within the step that ended its episode; the last
+        observation and info are in ``info["final_obs"]`` / ``info["final_info"]``.
+        ``DISABLED``: reset ended benches yourself (``reset(options={"reset_mask": mask})``).
+    **env_kwargs
+        Arguments of :class:`~ballbeam_env.env.BallBeamEnv` (``obs_mode``, ``randomize``,
+        ``preset``, ...): each bench gets its own deep copy (a reference object, too).
+
+    Attributes
+    ----------
+    envs : list of BallBeamEnv
+        The benches (for ``inject_sensor_fault`` and other per-bench calls: :meth:`call`).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        workers: int | None = None,
+        max_episode_steps: int | None = None,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        **env_kwargs: Any,
+    ) -> None:
+        self.num_envs = positive_int("num_envs", num_envs, "(benches)")
+        if max_episode_steps is not None:
+            max_episode_steps = positive_int("max_episode_steps", max_episode_steps, "(steps)")
+        try:
+            self.autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            allowed = ", ".join(repr(m.value) for m in AutoresetMode)
+            raise ValueError(
+                f"autoreset_mode={autoreset_mode!r}; allowed: a gymnasium.vector.AutoresetMode "
+                f"or one of {allowed}"
+            ) from None
+        self.envs = [BallBeamEnv(**copy.deepcopy(env_kwargs)) for _ in range(self.num_envs)]
+        first = self.envs[0]
+        self.max_episode_steps = max_episode_steps
+        self.render_mode = first.render_mode
+        self.metadata = {
+            **type(self).metadata,
+            "render_fps": first.metadata["render_fps"],
+            "autoreset_mode": self.autoreset_mode,
+        }
+        self.single_observation_space = first.observation_space
+        self.single_action_space = first.action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.workers = Workers(self.num_envs, workers)
+        n = self.num_envs
+        self._obs = np.zeros(
+            (n, *self.single_observation_space.shape), self.single_observation_space.dtype
+        )
+        self._elapsed = np.zeros(n, dtype=np.int64)
+        self._autoreset = np.zeros(n, dtype=bool)
+        self._results: list[Any] = [None] * n
+        self._values = np.zeros(n)
+
+    # --- reset --------------------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the benches (those of ``options["reset_mask"]``, else all).
+
+        ``seed``: None (fresh entropy for each), an int (bench i gets ``seed + i``, as
+        Gymnasium's vector envs) or a list of one seed (or None) per bench.
+        """
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed: a list of {n} seeds (one per bench), got {len(seeds)}")
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            indices = list(range(n))
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(
+                    f"options['reset_mask'] must be a bool array of shape ({n},) with a True"
+                )
+            indices = [int(i) for i in np.flatnonzero(mask)]
+        check_installed()
+        opts = options or None
+        results = self._results
+
+        def job(i: int) -> None:
+            results[i] = self.envs[i].reset(seed=seeds[i], options=opts)
+
+        self.workers.run(job, indices)
+        infos: dict[str, Any] = {}
+        for i in indices:
+            obs, info = results[i]
+            self._obs[i] = obs
+            infos = self._add_info(infos, info, i)
+            self._elapsed[i] = 0
+            self._autoreset[i] = False
+            results[i] = None
+        return self._obs.copy(), infos
+
+    # --- step ---------------------------------------------------------------------------------
+    def _checked_actions(self, actions: object) -> np.ndarray:
+        a = np.asarray(actions)
+        if a.dtype.kind not in "iuf":
+            raise ValueError(f"actions ({a.dtype}) must be real numbers in [-1, 1]")
+        a = a.astype(np.float64, copy=False)
+        if a.shape not in ((self.num_envs, 1), (self.num_envs,)):
+            raise ValueError(
+                f"actions have shape {a.shape}; expected ({self.num_envs}, 1) or "
+                f"({self.num_envs},): one action per bench"
+            )
+        a = a.reshape(-1)
+        bad = np.flatnonzero(~np.isfinite(a))
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(f"actions[{i}]={a[i]!r} must be finite (a fraction of full scale)")
+        return a
+
+    def step(
+        self, actions: object
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One 20 ms frame of every bench (the BB01: one 2 ms sample)."""
+        values = self._checked_actions(actions)
+        check_installed()
+        envs, results = self.envs, self._results
+        mode = self.autoreset_mode
+        if mode is AutoresetMode.DISABLED and self._autoreset.any():
+            i = int(np.flatnonzero(self._autoreset)[0])
+            raise ValueError(
+                f"bench {i}'s episode has ended: with autoreset_mode=DISABLED reset it "
+                "(reset(options={'reset_mask': mask})) before the next step"
+            )
+        resetting = self._autoreset.copy() if mode is AutoresetMode.NEXT_STEP else None
+
+        def job(i: int) -> None:
+            env = envs[i]
+            if resetting is not None and resetting[i]:
+                results[i] = env.reset()
+                return
+            value = env._begin_frame(env._clip(float(values[i])))  # noqa: SLF001
+            mujoco.mj_step(env.model, env.data, nstep=env.frame_skip)
+            results[i] = env._end_frame(value)  # noqa: SLF001
+
+        self.workers.run(job)
+        return self._collect(resetting)
+
+    def _collect(
+        self, resetting: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        n = self.num_envs
+        rewards = np.zeros(n)
+        terminated = np.zeros(n, dtype=bool)
+        truncated = np.zeros(n, dtype=bool)
+        infos: dict[str, Any] = {}
+        limit = self.max_episode_steps
+        results = self._results
+        for i in range(n):
+            result, results[i] = results[i], None
+            if resetting is not None and resetting[i]:
+                self._obs[i], info = result
+                self._elapsed[i] = 0
+                infos = self._add_info(infos, info, i)
+                continue
+            obs, reward, term, trunc, info = result
+            self._elapsed[i] += 1
+            if limit is not None and self._elapsed[i] >= limit:
+                trunc = True  # as TimeLimit
+            rewards[i], terminated[i], truncated[i] = reward, term, trunc
+            if self.autoreset_mode is AutoresetMode.SAME_STEP and (term or trunc):
+                infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, i)
+                obs, info = self.envs[i].reset()
+                self._elapsed[i] = 0
+            self._obs[i] = obs
+            infos = self._add_info(infos, info, i)
+        done = terminated | truncated
+        same_step = self.autoreset_mode is AutoresetMode.SAME_STEP
+        self._autoreset = np.zeros_like(done) if same_step else done  # SAME_STEP: reset already
+        return self._obs.copy(), rewards, terminated, truncated, infos
+
+    # --- the benches --------------------------------------------------------------------------
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        """Call the method ``name`` of every bench (or read the attribute); one result each."""
+        out = []
+        for env in self.envs:
+            attr = getattr(env, name)
+            out.append(attr(*args, **kwargs) if callable(attr) else attr)
+        return tuple(out)
+
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        """The attribute ``name`` of every bench."""
+        return tuple(getattr(env, name) for env in self.envs)
+
+    def render(self) -> tuple[np.ndarray | None, ...]:
+        """Each bench's frame (``render_mode="rgb_array"``)."""
+        return tuple(env.render() for env in self.envs)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self.workers.close()
+        for env in self.envs:
+            env.close()
