@@ -146,7 +146,7 @@ class HistoryVecEnv(VecEnvWrapper):
             last_frames[i] = infos[i]["terminal_observation"]
         stacked = self.history.push(last_frames, self._last)
         for i in np.flatnonzero(dones):
-            infos[i]["terminal_observation"] = stacked[i]
+            infos[i]["terminal_observation"] = stacked[i].copy()
         self.history.reset(dones)
         stacked[dones] = self.history.push(obs[dones], np.zeros(int(dones.sum())), mask=dones)
         self._last[dones] = 0.0

@@ -1,0 +1,176 @@
+"""The native vector env: bit-identical to N single envs, autoreset modes, seeds, info, errors."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import ballbeam_env  # noqa: F401 - registers the envs
+from ballbeam_env.vector import BallBeamVectorEnv, BatchedHistory
+
+N = 3
+
+
+def _actions(steps: int, n: int, seed: int = 0) -> np.ndarray:
+    # Beyond ±1 now and then (clipped and counted), float32 as a policy gives them.
+    return np.random.default_rng(seed).uniform(-1.2, 1.2, (steps, n, 1)).astype(np.float32)
+
+
+def _assert_same_info(batched: dict, single: dict, i: int, path: str = "info") -> None:
+    for key, value in single.items():
+        assert key in batched and batched[f"_{key}"][i], f"{path}[{key!r}] missing for bench {i}"
+        if isinstance(value, dict):
+            _assert_same_info(batched[key], value, i, f"{path}[{key!r}]")
+        elif isinstance(value, np.ndarray):
+            np.testing.assert_array_equal(batched[key][i], value)
+        else:
+            assert batched[key][i] == value, f"{path}[{key!r}] of bench {i}"
+
+
+def _compare(env_id: str, steps: int, workers: int, **kwargs: object) -> int:
+    """Step a vector env and N gym.make envs side by side (NEXT_STEP autoreset); the number of
+    episode ends seen."""
+    vec = gym.make_vec(
+        env_id, num_envs=N, vectorization_mode="vector_entry_point", workers=workers, **kwargs
+    )
+    singles = [gym.make(env_id, **kwargs) for _ in range(N)]
+    assert isinstance(vec.unwrapped, BallBeamVectorEnv)
+    obs, info = vec.reset(seed=11)
+    for i, env in enumerate(singles):
+        o, inf = env.reset(seed=11 + i)
+        np.testing.assert_array_equal(obs[i], o)
+        _assert_same_info(info, inf, i)
+    ends = 0
+    done = np.zeros(N, dtype=bool)
+    for t, a in enumerate(_actions(steps, N)):
+        obs, rewards, terminated, truncated, info = vec.step(a)
+        for i, env in enumerate(singles):
+            if done[i]:  # NEXT_STEP: this step reset the bench
+                o, inf = env.reset()
+                r, term, trunc = 0.0, False, False
+            else:
+                o, r, term, trunc, inf = env.step(a[i])
+            assert obs.dtype == o.dtype
+            np.testing.assert_array_equal(obs[i], o, err_msg=f"step {t}, bench {i}")
+            assert (rewards[i], terminated[i], truncated[i]) == (r, term, trunc)
+            _assert_same_info(info, inf, i)
+        done = terminated | truncated
+        ends += int(done.sum())
+    vec.close()
+    for env in singles:
+        env.close()
+    return ends
+
+
+@pytest.mark.parametrize("obs_mode", ["sensor", "adc", "state"])
+@pytest.mark.parametrize("randomize", [False, True])
+def test_bit_identical_to_single_envs(obs_mode: str, randomize: bool) -> None:
+    _compare("BallBeam-v0", 120, workers=2, obs_mode=obs_mode, randomize=randomize)
+
+
+def test_bit_identical_through_episode_ends_and_time_limit() -> None:
+    # A short time limit and a ball placed near the end: truncations and terminations, resets.
+    ends = _compare("BallBeam-v0", 90, workers=2, max_episode_steps=25, reset_noise_scale=0.22)
+    assert ends >= N * 3
+
+
+@pytest.mark.parametrize("obs_mode", ["sensor", "adc", "state"])
+def test_quanser_bit_identical(obs_mode: str) -> None:
+    _compare("BallBeamQuanser-v0", 150, workers=2, obs_mode=obs_mode, randomize=True)
+
+
+def test_one_worker_equals_two() -> None:
+    runs = []
+    for workers in (1, 2):
+        vec = BallBeamVectorEnv(4, workers=workers, randomize=True)
+        assert vec.workers.count == workers
+        obs = [vec.reset(seed=3)[0]]
+        for a in _actions(40, 4):
+            obs.append(vec.step(a)[0])
+        runs.append(np.array(obs))
+        vec.close()
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_same_step_autoreset_gives_final_obs_and_reset_obs() -> None:
+    kwargs = {"max_episode_steps": 5, "reset_noise_scale": 0.1}
+    vec = BallBeamVectorEnv(2, autoreset_mode="SameStep", workers=1, **kwargs)
+    single = [gym.make("BallBeam-v0", **kwargs) for _ in range(2)]
+    vec.reset(seed=0)
+    for i, env in enumerate(single):
+        env.reset(seed=i)
+    for step in range(12):
+        a = np.full((2, 1), 0.3, dtype=np.float32)
+        obs, _, terminated, truncated, info = vec.step(a)
+        for i, env in enumerate(single):
+            o, _, term, trunc, inf = env.step(a[i])
+            if term or trunc:
+                np.testing.assert_array_equal(info["final_obs"][i], o)
+                assert info["final_info"]["x"][i] == inf["x"]
+                o, inf = env.reset()
+            np.testing.assert_array_equal(obs[i], o, err_msg=f"step {step}")
+        assert truncated.all() == ((step + 1) % 5 == 0)
+    vec.close()
+
+
+def test_disabled_autoreset_needs_reset_mask() -> None:
+    vec = BallBeamVectorEnv(2, autoreset_mode=AutoresetMode.DISABLED, max_episode_steps=2)
+    vec.reset(seed=0)
+    a = np.zeros((2, 1), dtype=np.float32)
+    vec.step(a)
+    _, _, _, truncated, _ = vec.step(a)
+    assert truncated.all()
+    with pytest.raises(ValueError, match="reset_mask"):
+        vec.step(a)
+    vec.reset(options={"reset_mask": np.array([True, True])})
+    vec.step(a)
+    vec.close()
+
+
+def test_per_bench_seeds_and_randomisation() -> None:
+    vec = BallBeamVectorEnv(3, randomize=True, workers=1)
+    obs, info = vec.reset(seed=[5, 6, 5])
+    masses = info["randomization"]["ball_mass"]
+    assert masses[0] == masses[2] != masses[1]
+    np.testing.assert_array_equal(obs[0], obs[2])
+    vec.close()
+
+
+def test_bad_arguments_are_refused() -> None:
+    vec = BallBeamVectorEnv(2, workers=1)
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        vec.step(np.zeros((3, 1)))
+    with pytest.raises(ValueError, match=r"actions\[1\]"):
+        vec.step(np.array([[0.0], [np.nan]]))
+    with pytest.raises(ValueError, match="seed"):
+        vec.reset(seed=[1])
+    vec.close()
+    with pytest.raises(ValueError, match="workers"):
+        BallBeamVectorEnv(2, workers=0)
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        BallBeamVectorEnv(2, autoreset_mode="sometimes")
+    with pytest.raises(ValueError, match="num_envs"):
+        BallBeamVectorEnv(0)
+
+
+def test_batched_history_matches_the_deployed_history() -> None:
+    from controllers.ppo import ObservationHistory, ObsLayout
+
+    layout = ObsLayout("state", 5, 4, append_action=True)
+    singles = [ObservationHistory(layout) for _ in range(3)]
+    batched = BatchedHistory(3, 4, 5, append_action=True)
+    rng = np.random.default_rng(1)
+    for step in range(9):
+        obs = rng.normal(size=(3, 5))
+        last = rng.uniform(-1, 1, 3)
+        restart = np.array([step == 0, step == 5, False])
+        if restart.any():
+            batched.reset(restart)
+            for i in np.flatnonzero(restart):
+                singles[i].reset()
+        out = batched.push(obs, last)
+        for i, h in enumerate(singles):
+            np.testing.assert_array_equal(out[i], h.push(obs[i], float(last[i])))

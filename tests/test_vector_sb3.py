@@ -1,0 +1,92 @@
+"""The SB3 VecEnv over the native vector env: the same as SB3's DummyVecEnv of single envs."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import ballbeam_env  # noqa: F401 - registers the envs
+from ballbeam_env.vector import sb3_vec_env
+
+pytest.importorskip("stable_baselines3")  # the extra "rl"; installed by ".[all]"
+
+
+def _dummy(n: int, seed: int, wrap: object = None, **kwargs: object) -> object:
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    def make() -> gym.Env:
+        env = gym.make("BallBeam-v0", **kwargs)
+        return wrap(env) if wrap else env
+
+    venv = DummyVecEnv([make for _ in range(n)])
+    venv.seed(seed)
+    return venv
+
+
+def _run_both(native: object, reference: object, steps: int) -> None:
+    np.testing.assert_array_equal(native.reset(), reference.reset())
+    rng = np.random.default_rng(2)
+    for step in range(steps):
+        a = rng.uniform(-1.1, 1.1, (native.num_envs, 1)).astype(np.float32)
+        o1, r1, d1, i1 = native.step(a)
+        o2, r2, d2, i2 = reference.step(a)
+        np.testing.assert_array_equal(o1, o2, err_msg=f"step {step}")
+        np.testing.assert_array_equal(r1, r2.astype(np.float32))
+        np.testing.assert_array_equal(d1, d2)
+        for i in np.flatnonzero(d1):
+            np.testing.assert_array_equal(
+                i1[i]["terminal_observation"], i2[i]["terminal_observation"]
+            )
+            assert i1[i]["TimeLimit.truncated"] == i2[i]["TimeLimit.truncated"]
+    native.close()
+    reference.close()
+
+
+@pytest.mark.parametrize("obs_mode", ["sensor", "state"])
+def test_sb3_vec_env_equals_dummy_vec_env(obs_mode: str) -> None:
+    kwargs = {"obs_mode": obs_mode, "randomize": True, "reset_noise_scale": 0.2}
+    native = sb3_vec_env(3, seed=4, monitor=False, max_episode_steps=30, **kwargs)
+    reference = _dummy(3, 4, lambda e: gym.wrappers.TimeLimit(e.unwrapped, 30), **kwargs)
+    _run_both(native, reference, 100)
+
+
+@pytest.mark.parametrize("obs_mode", ["sensor", "state"])
+def test_batched_frame_stack_equals_the_training_wrapper(obs_mode: str) -> None:
+    from ballbeam_apps.training.wrappers import HistoryWrapper
+
+    kwargs = {"obs_mode": obs_mode, "reset_noise_scale": 0.2}
+    native = sb3_vec_env(2, seed=1, frame_stack=4, monitor=False, max_episode_steps=20, **kwargs)
+    reference = _dummy(
+        2, 1, lambda e: HistoryWrapper(gym.wrappers.TimeLimit(e.unwrapped, 20), 4), **kwargs
+    )
+    assert native.observation_space.shape == reference.observation_space.shape
+    _run_both(native, reference, 60)
+
+
+def test_monitor_and_normalize_wrap() -> None:
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    venv = sb3_vec_env(2, seed=0, frame_stack=2, normalize=True, max_episode_steps=10)
+    assert isinstance(venv, VecNormalize)
+    venv.reset()
+    episodes = []
+    for _ in range(10):
+        _, _, dones, infos = venv.step(np.zeros((2, 1), dtype=np.float32))
+        episodes += [info["episode"] for info in infos if "episode" in info]
+    assert dones.all() and [e["l"] for e in episodes] == [10, 10]
+    venv.close()
+
+
+def test_importing_the_vector_package_does_not_import_sb3(tmp_path: object) -> None:
+    code = (
+        "import sys, ballbeam_env.vector; "
+        "print('stable_baselines3' in sys.modules or 'torch' in sys.modules)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == "False"
