@@ -8,13 +8,16 @@ Measures, on this machine:
 * the servo callback's share and the sensor pipeline's share of an environment step;
 * scaling over 1 and 2 processes: independent processes, and gymnasium's AsyncVectorEnv;
 * offscreen render frames/s at 640 × 480 (OSMesa when there is no display);
-* PPO training throughput with stable-baselines3 (environment and learner), if installed.
+* the native vector env (``ballbeam_env.vector``): µs per bench-step for N = 1, 8, 32, 64
+  benches and 1 or 2 worker threads, against raw physics;
+* PPO training throughput of whole ``ballbeam train`` runs, the native vector env against
+  SB3's ``SubprocVecEnv`` (:mod:`ballbeam_apps.perf_vector`), if stable-baselines3 is installed.
 
 It prints a table with the ratios against the speed targets: an environment step
 at most 2 × the raw physics, at least 165 × real time on one core, and 2 processes at least
 1.7 × one. A measurement, not a test: it asserts nothing.
 
-Run: ``ballbeam perf [--seconds S] [--skip-render] [--skip-ppo]``.
+Run: ``ballbeam perf [--seconds S] [--skip-render] [--skip-vector] [--skip-ppo] [--ppo-steps N]``.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ import mujoco
 import numpy as np
 
 from ballbeam_apps.help_format import DefaultsHelpFormatter
+from ballbeam_apps.perf_vector import PPO_SUBPROC, PPO_VECTOR, measure_training, measure_vector
 from ballbeam_env.callbacks import callbacks_suspended
 from ballbeam_env.env import BallBeamEnv
 
@@ -210,42 +214,21 @@ def measure_render(frames: int) -> float | None:
     return frames / elapsed
 
 
-def measure_ppo(total_steps: int) -> tuple[float, float] | None:
-    """PPO throughput with 2 subprocess envs: (steps/s overall, fraction of time learning)."""
-    try:
-        import torch
-        from stable_baselines3 import PPO
-        from stable_baselines3.common.callbacks import BaseCallback
-        from stable_baselines3.common.env_util import make_vec_env
-        from stable_baselines3.common.vec_env import SubprocVecEnv
-    except ImportError:
-        print("ppo: stable-baselines3/torch not installed (pip install '.[rl]')")
-        return None
-    torch.set_num_threads(1)
-
-    class _Timer(BaseCallback):
-        def __init__(self) -> None:
-            super().__init__()
-            self.rollout_s = 0.0
-            self._start = 0.0
-
-        def _on_rollout_start(self) -> None:
-            self._start = time.perf_counter()
-
-        def _on_rollout_end(self) -> None:
-            self.rollout_s += time.perf_counter() - self._start
-
-        def _on_step(self) -> bool:
-            return True
-
-    venv = make_vec_env("ballbeam_env:BallBeam-v0", n_envs=2, seed=0, vec_env_cls=SubprocVecEnv)
-    model = PPO("MlpPolicy", venv, n_steps=1024, batch_size=256, device="cpu", seed=0)
-    timer = _Timer()
-    start = time.perf_counter()
-    model.learn(total_timesteps=total_steps, callback=timer)
-    elapsed = time.perf_counter() - start
-    venv.close()
-    return model.num_timesteps / elapsed, 1.0 - timer.rollout_s / elapsed
+def _print_vector(frames: int, bench_steps: int, rounds: int) -> None:
+    """The native vector env's µs per bench-step against raw physics, 1 and 2 workers."""
+    raw_run, raw_close = _raw_runner(frames)
+    times = measure_vector(bench_steps, raw_run, frames, rounds=max(min(rounds, 5), 1))
+    raw_close()
+    raw_us = times["raw"]
+    print(f"\nnative vector env (ballbeam_env.vector), µs per bench-step; raw {raw_us:.1f} µs")
+    print(f"{'N':>4}  {'workers=1':>16}  {'workers=2':>16}  2 vs 1 (≥ 1.8 for N ≥ 32)")
+    for n in (1, 8, 32, 64):
+        one, two = times[(n, 1)], times[(n, 2)]
+        target = " (≤ 1.15)" if n >= 32 else ""
+        print(
+            f"{n:>4}  {one:>7.1f} = {one / raw_us:4.2f}×  {two:>7.1f} = {two / raw_us:4.2f}×  "
+            f"{one / two:.2f} ×{target}"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -261,8 +244,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--skip-render", action="store_true", help="no offscreen render figure")
     parser.add_argument("--skip-ppo", action="store_true", help="no PPO training throughput")
     parser.add_argument(
-        "--ppo-steps", type=int, default=16384, help="env steps of the PPO throughput run"
+        "--ppo-steps",
+        type=int,
+        default=16384,
+        help="env steps of each PPO training run (vector env, SubprocVecEnv)",
     )
+    parser.add_argument(
+        "--vector-steps",
+        type=int,
+        default=None,
+        help="bench-steps per case and round of the native vector env (default: the frames "
+        "of --seconds)",
+    )
+    parser.add_argument("--skip-vector", action="store_true", help="no native vector env figures")
     args = parser.parse_args(argv)
     if not args.seconds > 0:
         parser.error("--seconds must be > 0")
@@ -317,13 +311,18 @@ def main(argv: list[str] | None = None) -> int:
         fps = measure_render(min(frames, 300))
         if fps is not None:
             print(f"render: {fps:.0f} frames/s at 640 × 480 (≥ 100)")
+    if not args.skip_vector:
+        _print_vector(frames, args.vector_steps or frames, args.rounds)
     if not args.skip_ppo:
-        ppo = measure_ppo(args.ppo_steps)
-        if ppo is not None:
-            print(
-                f"PPO (2 SubprocVecEnv workers): {ppo[0]:.0f} env steps/s overall, "
-                f"{ppo[1]:.0%} of the time in the learner"
-            )
+        vector = measure_training(args.ppo_steps, PPO_VECTOR)
+        subproc = measure_training(args.ppo_steps, PPO_SUBPROC)
+        if vector is not None:
+            print(f"PPO training, vector env: {vector:.0f} env steps/s")
+        if subproc is not None:
+            print(f"PPO training, SubprocVecEnv: {subproc:.0f} env steps/s")
+        print(f"  (ballbeam train --set {' '.join(PPO_VECTOR)}; --set {' '.join(PPO_SUBPROC)})")
+        if vector and subproc:
+            print(f"PPO training: vector env / SubprocVecEnv = {vector / subproc:.2f} × (≥ 7)")
     return 0
 
 

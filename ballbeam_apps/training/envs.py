@@ -9,10 +9,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ballbeam_apps.training.wrappers import HistoryWrapper, TrainingRewardWrapper
+from ballbeam_apps.training.wrappers import (
+    HistoryWrapper,
+    TrainingRewardWrapper,
+    training_reward_vec_env,
+)
 from ballbeam_env.references import Reference, make_reference
 
-__all__ = ["MixedReference", "env_kwargs", "make_env_fn", "worker_id"]
+__all__ = ["MixedReference", "env_kwargs", "make_env_fn", "make_vector_env", "worker_id"]
 
 
 class MixedReference(Reference):
@@ -118,3 +122,40 @@ def make_env_fn(
         return HistoryWrapper(env, n_stack) if n_stack > 0 else env
 
     return make
+
+
+def make_vector_env(
+    env_id: str,
+    kwargs: dict[str, Any],
+    n_envs: int,
+    n_stack: int,
+    reward: dict[str, float] | None = None,
+    workers: int | None = None,
+) -> tuple[Any, Any]:
+    """(SB3 VecEnv, first bench) of ``n_envs`` benches in this process (ballbeam_env.vector):
+    the optional training reward, ``VecMonitor``, then the batched frame stack; the same
+    order and the same numbers as :func:`make_env_fn`'s wrappers (not seeded here: the
+    algorithm seeds it, bench i with seed + i, as SB3 seeds its vector envs)."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    import ballbeam_env  # noqa: F401 - registers the ids
+    from ballbeam_env.vector import BallBeamVectorEnv
+    from ballbeam_env.vector.sb3 import BallBeamSB3VecEnv, HistoryVecEnv
+
+    spec = gym.spec(env_id.split(":")[-1])
+    if spec.vector_entry_point is None:
+        raise ValueError(f"{env_id!r} has no native vector env: use --vec-env subproc")
+    vector = BallBeamVectorEnv(
+        n_envs,
+        workers=workers,
+        max_episode_steps=spec.max_episode_steps,
+        autoreset_mode="SameStep",
+        **{**spec.kwargs, **env_kwargs(kwargs)},
+    )
+    venv: Any = BallBeamSB3VecEnv(vector)
+    if reward:
+        venv = training_reward_vec_env(venv, **reward)
+    venv = VecMonitor(venv)
+    if n_stack > 0:
+        venv = HistoryVecEnv(venv, n_stack)
+    return venv, vector.envs[0]

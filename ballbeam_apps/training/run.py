@@ -41,12 +41,14 @@ from ballbeam_apps.training.config import (
     merge,
     parse_overrides,
 )
-from ballbeam_apps.training.envs import make_env_fn
+from ballbeam_apps.training.envs import make_env_fn, make_vector_env
 from ballbeam_apps.training.evaluation import DEFAULT_SETTLE_WEIGHT, check_settle_scope
 from ballbeam_apps.training.wrappers import HistoryWrapper
 from controllers.ppo import ObsLayout, algorithm_class
 
-__all__ = ["build_parser", "main"]
+__all__ = ["VEC_ENVS", "build_parser", "main"]
+
+VEC_ENVS = ("vector", "subproc", "dummy")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -80,9 +82,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--vec-env",
-        choices=("subproc", "dummy"),
+        choices=VEC_ENVS,
         default=None,
-        help="worker processes or one process (default: the yml's vec_env, else subproc)",
+        help="vector: all benches in this process (ballbeam_env.vector, threads); subproc: "
+        "SB3's SubprocVecEnv of single envs; dummy: SB3's DummyVecEnv (default: the yml's "
+        "vec_env, else vector; subproc for a residual policy, whose base controllers run per "
+        "env)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="threads of the vector env (default: all cores)",
     )
     p.add_argument("--seed", type=int, default=1, help="RNG seed of the run")
     p.add_argument("--log-dir", default="runs", help="parent folder of the run directory")
@@ -144,6 +155,7 @@ def _run_settings(args: argparse.Namespace, hp: dict[str, Any], run_dir: Path) -
         "env_kwargs": dict(hp.get("env_kwargs") or {}),
         "seed": args.seed,
         "n_envs": int(hp.get("n_envs", 2)),
+        "vec_env": vec_env_kind(hp),
         "run_dir": str(run_dir),
         "eval_freq": int(float(hp.get("eval_freq", 100_000))),
         "eval_randomized": int(hp.get("eval_randomized", 0)),
@@ -180,6 +192,20 @@ def _resume_point(args: argparse.Namespace, run_dir: Path) -> tuple[int | None, 
     return checkpoint, previous_wall
 
 
+def vec_env_kind(hp: dict[str, Any]) -> str:
+    """The vector env a run uses: the yml's/option's ``vec_env``, else ``vector`` (``subproc``
+    for a residual policy: its base controllers run in each single env's wrapper)."""
+    kind = hp.get("vec_env") or ("subproc" if hp.get("residual") else "vector")
+    if kind not in VEC_ENVS:
+        raise SystemExit(f"vec_env={kind!r}; allowed: {', '.join(VEC_ENVS)}")
+    if kind == "vector" and hp.get("residual"):
+        raise SystemExit(
+            "vec_env=vector does not run residual policies (their base controllers run per "
+            "env): use --vec-env subproc, or --set residual=null for a plain policy"
+        )
+    return kind
+
+
 def _vec_env(
     args: argparse.Namespace, hp: dict[str, Any], run: dict[str, Any]
 ) -> tuple[Any, ObsLayout]:
@@ -189,11 +215,16 @@ def _vec_env(
     n_envs, n_stack = run["n_envs"], int(hp.get("frame_stack", 1))
     reward = hp.get("reward") or None
     residual = hp.get("residual") or None
+    if run["vec_env"] == "vector":
+        raw, bench = make_vector_env(
+            args.env, run["env_kwargs"], n_envs, n_stack, reward, getattr(args, "workers", None)
+        )
+        return raw, ObsLayout.for_env(bench, max(n_stack, 1))
     fns = [
         make_env_fn(args.env, run["env_kwargs"], n_stack, i, reward, residual)
         for i in range(n_envs)
     ]
-    if hp.get("vec_env", "subproc") == "subproc" and n_envs > 1:
+    if run["vec_env"] == "subproc" and n_envs > 1:
         raw = SubprocVecEnv(fns, start_method="forkserver")
     else:
         raw = DummyVecEnv(fns)
@@ -271,7 +302,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         budget = f", wall budget {args.max_wall:.0f} s" if args.max_wall else ""
         start = f"from {checkpoint} steps" if checkpoint is not None else "new run"
         print(
-            f"ballbeam train: {args.algo} on {run['env_id']} ({source}, {run['n_envs']} envs, "
+            f"ballbeam train: {args.algo} on {run['env_id']} ({source}, {run['n_envs']} envs "
+            f"({run['vec_env']}), "
             f"seed {args.seed}), {n_timesteps} steps{budget}; {start} in {str(run_dir)!r}",
             flush=True,
         )

@@ -15,7 +15,7 @@ import numpy as np
 
 from controllers.ppo import ObservationHistory, ObsLayout
 
-__all__ = ["HistoryWrapper", "TrainingRewardWrapper"]
+__all__ = ["HistoryWrapper", "TrainingRewardWrapper", "training_reward_vec_env"]
 
 
 class HistoryWrapper(gym.Wrapper):
@@ -103,14 +103,9 @@ class TrainingRewardWrapper(gym.Wrapper):
         terminal: float = 0.0,
     ) -> None:
         super().__init__(env)
-        if scale <= 0 or precise_scale <= 0:
-            raise ValueError(
-                f"TrainingRewardWrapper: scale={scale} and precise_scale={precise_scale} must "
-                "be > 0 (m)"
-            )
-        self.weights = (float(tracking), float(scale), float(tilt), float(smooth))
-        self.precise = (float(precise), float(precise_scale))
-        self.terminal = float(terminal)
+        self.weights, self.precise, self.terminal = _reward_terms(
+            tracking, scale, tilt, smooth, precise, precise_scale, terminal
+        )
         self._last = 0.0
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict]:
@@ -130,3 +125,66 @@ class TrainingRewardWrapper(gym.Wrapper):
             reward -= self.terminal
         self._last = a
         return obs, reward, terminated, truncated, info
+
+
+def _reward_terms(
+    tracking: float = 0.8,
+    scale: float = 0.2,
+    tilt: float = 0.1,
+    smooth: float = 0.1,
+    precise: float = 0.0,
+    precise_scale: float = 0.02,
+    terminal: float = 0.0,
+) -> tuple[tuple[float, float, float, float], tuple[float, float], float]:
+    """(tracking, scale, tilt, smooth), (precise, precise_scale), terminal: checked."""
+    if scale <= 0 or precise_scale <= 0:
+        raise ValueError(
+            f"TrainingRewardWrapper: scale={scale} and precise_scale={precise_scale} must "
+            "be > 0 (m)"
+        )
+    weights = (float(tracking), float(scale), float(tilt), float(smooth))
+    return weights, (float(precise), float(precise_scale)), float(terminal)
+
+
+def training_reward_vec_env(venv: Any, **weights: float) -> Any:
+    """:class:`TrainingRewardWrapper`'s reward for a whole batch: an SB3 ``VecEnvWrapper`` over
+    a :class:`ballbeam_env.vector.sb3.BallBeamSB3VecEnv` (it reads the batched info)."""
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    from ballbeam_env.vector.sb3 import base_vec_env
+
+    class TrainingRewardVecEnv(VecEnvWrapper):
+        def __init__(self) -> None:
+            super().__init__(venv)
+            self.weights, self.precise, self.terminal = _reward_terms(**weights)
+            self.base = base_vec_env(venv)
+            self._a = np.zeros(venv.num_envs)
+            self._last = np.zeros(venv.num_envs)
+
+        def reset(self) -> np.ndarray:
+            self._last[:] = 0.0
+            return self.venv.reset()
+
+        def step_async(self, actions: np.ndarray) -> None:
+            self._a = np.clip(np.asarray(actions, dtype=np.float64).reshape(-1), -1.0, 1.0)
+            self.venv.step_async(actions)
+
+        def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
+            obs, _, dones, infos = self.venv.step_wait()
+            info = self.base.batched_info
+            x, x_ref = info["x"].copy(), info["x_ref"].copy()
+            if dones.any():  # the step's own x, not the reset's
+                final = info["final_info"]
+                x[dones], x_ref[dones] = final["x"][dones], final["x_ref"][dones]
+            tracking, scale, tilt, smooth = self.weights
+            precise, precise_scale = self.precise
+            a, error = self._a, np.abs(x - x_ref)
+            reward = tracking * (1.0 - np.minimum(error / scale, 1.0))
+            if precise:
+                reward += precise * np.exp(-error / precise_scale)
+            reward += tilt * (1.0 - a * a) + smooth * (1.0 - (0.5 * (a - self._last)) ** 2)
+            reward -= self.terminal * self.base.terminated
+            self._last = np.where(dones, 0.0, a)
+            return obs, reward.astype(np.float32), dones, infos
+
+    return TrainingRewardVecEnv()

@@ -24,7 +24,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor, 
 from ballbeam_env.vector.env import BallBeamVectorEnv
 from ballbeam_env.vector.history import BatchedHistory
 
-__all__ = ["BallBeamSB3VecEnv", "HistoryVecEnv", "sb3_vec_env"]
+__all__ = ["BallBeamSB3VecEnv", "HistoryVecEnv", "base_vec_env", "sb3_vec_env"]
 
 
 def _registered_limit(preset: str) -> int | None:
@@ -43,6 +43,8 @@ class BallBeamSB3VecEnv(VecEnv):
             vector.num_envs, vector.single_observation_space, vector.single_action_space
         )
         self.batched_info: dict[str, Any] = {}
+        self.terminated = np.zeros(vector.num_envs, dtype=bool)
+        """The last step's terminations (``dones`` also holds the truncations)."""
         self._actions: np.ndarray | None = None
 
     def reset(self) -> np.ndarray:
@@ -59,7 +61,7 @@ class BallBeamSB3VecEnv(VecEnv):
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         obs, rewards, terminated, truncated, info = self.vector.step(self._actions)
-        self.batched_info = info
+        self.batched_info, self.terminated = info, terminated
         dones = terminated | truncated
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if dones.any():
@@ -102,7 +104,8 @@ class BallBeamSB3VecEnv(VecEnv):
         return list(self.vector.render())
 
 
-def _base(venv: VecEnv) -> BallBeamSB3VecEnv:
+def base_vec_env(venv: VecEnv) -> BallBeamSB3VecEnv:
+    """The :class:`BallBeamSB3VecEnv` under SB3 wrappers."""
     while isinstance(venv, VecEnvWrapper):
         venv = venv.venv
     if not isinstance(venv, BallBeamSB3VecEnv):
@@ -118,7 +121,7 @@ class HistoryVecEnv(VecEnvWrapper):
     """
 
     def __init__(self, venv: VecEnv, n_stack: int) -> None:
-        vector = _base(venv).vector
+        vector = base_vec_env(venv).vector
         obs_dim = int(np.prod(vector.single_observation_space.shape))
         append_action = vector.envs[0].obs_mode != "sensor"
         self.history = BatchedHistory(venv.num_envs, n_stack, obs_dim, append_action)

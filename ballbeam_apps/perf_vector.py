@@ -1,0 +1,136 @@
+"""``ballbeam perf``'s figures of many benches per process: the native vector env and PPO training.
+
+* Wall time per bench-step of :class:`ballbeam_env.vector.BallBeamVectorEnv` for N benches and
+  1 or 2 worker threads, in rounds interleaved with the raw ``mj_step`` of the same substeps
+  (each case keeps its best round), as ratios to raw.
+* PPO training throughput, the wall clock of whole ``ballbeam train`` runs (rollouts and
+  learner) of the plain-MLP configuration (the shipped ``ppo.yml`` without its residual base),
+  once over the native vector env and once over SB3's ``SubprocVecEnv``, in the same run.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+__all__ = [
+    "PPO_SUBPROC",
+    "PPO_VECTOR",
+    "measure_training",
+    "measure_vector",
+]
+
+PPO_VECTOR = (
+    "residual=null",
+    "vec_env=vector",
+    "n_envs=64",
+    "n_steps=64",
+    "batch_size=1024",
+    "n_epochs=4",
+)
+"""``--set`` of the vector-env run: the plain MLP policy (frame stack 16, training reward,
+VecNormalize as ``ppo.yml``), 64 benches × 64 steps = 4096 samples per rollout, 4 epochs of
+minibatches of 1024 (the learner's share stays small)."""
+PPO_SUBPROC = ("residual=null", "vec_env=subproc")
+"""``--set`` of the ``SubprocVecEnv`` run: ``ppo.yml``'s own n_envs (4), n_steps, batch, epochs."""
+
+
+def _commands(n: int) -> np.ndarray:
+    k = np.arange(n)
+    return (0.75 * np.sin(2 * np.pi * k / 100.0) + 0.1 * np.sign(np.sin(k / 7.0))).astype(
+        np.float32
+    )
+
+
+def _vector_runner(n: int, workers: int, steps: int) -> tuple[Callable[[], float], Callable]:
+    from ballbeam_env.vector import BallBeamVectorEnv
+
+    vec = BallBeamVectorEnv(n, workers=workers, reference="sine")
+    actions = [np.full((n, 1), a, dtype=np.float32) for a in _commands(steps)]
+
+    def run() -> float:
+        vec.reset(seed=0)
+        start = time.perf_counter()
+        for a in actions:
+            vec.step(a)  # NEXT_STEP autoreset: a lost ball is reset in the next step
+        return time.perf_counter() - start
+
+    return run, vec.close
+
+
+def measure_vector(
+    bench_steps: int,
+    raw: Callable[[], float],
+    raw_frames: int,
+    sizes: tuple[int, ...] = (1, 8, 32, 64),
+    workers: tuple[int, ...] = (1, 2),
+    rounds: int = 3,
+) -> dict[tuple[int, int] | str, float]:
+    """µs per bench-step of the vector env for each (N, workers), and ``"raw"``: µs per frame
+    of ``raw()`` (which times ``raw_frames`` raw frames), rounds interleaved, best kept.
+
+    Each case runs about ``bench_steps`` bench-steps per round (``bench_steps // N`` vector
+    steps, at least 10)."""
+    runners: dict[tuple[int, int] | str, tuple[Callable[[], float], Callable, int]] = {
+        "raw": (raw, lambda: None, raw_frames)
+    }
+    for n in sizes:
+        steps = max(bench_steps // n, 10)
+        for w in workers:
+            run, close = _vector_runner(n, w, steps)
+            runners[(n, w)] = (run, close, n * steps)
+    best = dict.fromkeys(runners, math.inf)
+    for run, _, _ in runners.values():  # warm-up
+        run()
+    for _ in range(rounds):
+        for key, (run, _, _) in runners.items():
+            best[key] = min(best[key], run())
+    for _, close, _ in runners.values():
+        close()
+    return {key: best[key] / runners[key][2] * 1e6 for key in runners}
+
+
+_RATE = re.compile(r"\((\d+) steps/s this session\)")
+
+
+def measure_training(total_steps: int, overrides: tuple[str, ...]) -> float | None:
+    """Env steps/s of one whole ``ballbeam train --algo ppo`` run (model set-up, rollouts,
+    learner, the final save), with ``--set overrides``; None if SB3 is not installed or the
+    run fails (its output is printed)."""
+    try:
+        import stable_baselines3  # noqa: F401
+    except ImportError:
+        print("PPO training: stable-baselines3/torch not installed (pip install '.[rl]')")
+        return None
+    with tempfile.TemporaryDirectory() as folder:
+        command = [
+            sys.executable,
+            "-m",
+            "ballbeam_apps.cli",
+            "train",
+            "--algo",
+            "ppo",
+            "--timesteps",
+            str(int(total_steps)),
+            "--no-eval",
+            "--no-progress",
+            "--log-dir",
+            folder,
+            "--run-name",
+            "perf",
+            "--set",
+            *overrides,
+        ]
+        out = subprocess.run(command, capture_output=True, text=True, cwd=folder, check=False)
+    match = _RATE.search(out.stdout)
+    if out.returncode != 0 or match is None:
+        print(f"PPO training ({' '.join(overrides)}) failed:\n{out.stdout}\n{out.stderr}")
+        return None
+    return float(match.group(1))
