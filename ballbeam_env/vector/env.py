@@ -23,6 +23,7 @@ from gymnasium.vector.utils import batch_space
 from ballbeam_env.callbacks import check_installed
 from ballbeam_env.checks import positive_int
 from ballbeam_env.env import BallBeamEnv
+from ballbeam_env.vector.info import batch_infos
 from ballbeam_env.vector.workers import Workers
 
 __all__ = ["AUTORESET_MODES", "BallBeamVectorEnv"]
@@ -141,15 +142,13 @@ class BallBeamVectorEnv(VectorEnv):
             results[i] = self.envs[i].reset(seed=seeds[i], options=opts)
 
         self.workers.run(job, indices)
-        infos: dict[str, Any] = {}
+        infos: list[dict[str, Any] | None] = [None] * n
         for i in indices:
-            obs, info = results[i]
-            self._obs[i] = obs
-            infos = self._add_info(infos, info, i)
+            self._obs[i], infos[i] = results[i]
             self._elapsed[i] = 0
             self._autoreset[i] = False
             results[i] = None
-        return self._obs.copy(), infos
+        return self._obs.copy(), batch_infos(infos, n)
 
     # --- step ---------------------------------------------------------------------------------
     def _checked_actions(self, actions: object) -> np.ndarray:
@@ -204,15 +203,14 @@ class BallBeamVectorEnv(VectorEnv):
         rewards = np.zeros(n)
         terminated = np.zeros(n, dtype=bool)
         truncated = np.zeros(n, dtype=bool)
-        infos: dict[str, Any] = {}
+        infos: list[dict[str, Any] | None] = [None] * n
         limit = self.max_episode_steps
         results = self._results
         for i in range(n):
             result, results[i] = results[i], None
             if resetting is not None and resetting[i]:
-                self._obs[i], info = result
+                self._obs[i], infos[i] = result
                 self._elapsed[i] = 0
-                infos = self._add_info(infos, info, i)
                 continue
             obs, reward, term, trunc, info = result
             self._elapsed[i] += 1
@@ -220,15 +218,16 @@ class BallBeamVectorEnv(VectorEnv):
                 trunc = True  # as TimeLimit
             rewards[i], terminated[i], truncated[i] = reward, term, trunc
             if self.autoreset_mode is AutoresetMode.SAME_STEP and (term or trunc):
-                infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, i)
+                final = {"final_obs": obs, "final_info": info}
                 obs, info = self.envs[i].reset()
                 self._elapsed[i] = 0
+                info = {**final, **info}
             self._obs[i] = obs
-            infos = self._add_info(infos, info, i)
+            infos[i] = info
         done = terminated | truncated
         same_step = self.autoreset_mode is AutoresetMode.SAME_STEP
         self._autoreset = np.zeros_like(done) if same_step else done  # SAME_STEP: reset already
-        return self._obs.copy(), rewards, terminated, truncated, infos
+        return self._obs.copy(), rewards, terminated, truncated, batch_infos(infos, n)
 
     # --- the benches --------------------------------------------------------------------------
     def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
