@@ -22,12 +22,13 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from ballbeam_env.callbacks import check_installed
 from ballbeam_env.checks import choice, flag, mapping, positive_int, real, real_array
+from ballbeam_env.env_frame import CompiledFrame
+from ballbeam_env.env_observe import Observations
 from ballbeam_env.params import bench_params
 from ballbeam_env.physics import BallBeamPhysics, asset_path
 from ballbeam_env.randomization import Randomization, draw_plant, sensor_unit_info
 from ballbeam_env.references import REFERENCE_NAMES, Reference, make_reference
 from ballbeam_env.rewards import RewardWeights, reward, tolerance
-from ballbeam_env.sensor_kernel import STATUS_NAMES, read_windows
 from ballbeam_env.sensors import SensorPair, SensorParams
 from ballbeam_env.servo import ServoModel, ServoParams
 from ballbeam_env.srv02 import SRV02Model, SRV02Params
@@ -64,7 +65,7 @@ _SENSOR_MODELS: dict[str, tuple[type, type]] = {
 }
 
 
-class BallBeamEnv(MujocoEnv, utils.EzPickle):
+class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
     r"""The UFPA ball & beam bench: keep a steel ball on a reference with a hobby servo.
 
     ## Description
@@ -355,6 +356,8 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
         self._action_clipped = 0
         self._x_ref = 0.0
         self._obs_raw: np.ndarray | float | tuple[float, float] | None = None
+        # The frame's scalar work compiled (frame_kernel) where the bench allows it.
+        self._compiled = CompiledFrame(self) if CompiledFrame.applies(self) else None
         self._randomization_info: dict[str, float] = {}
 
     # --- MujocoEnv hooks -----------------------------------------------------------------------
@@ -464,6 +467,9 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
     def _begin_frame(self, value: float) -> float:
         """Before the frame's physics: the UFPA bench samples its windows at the start of the
         frame, the servo is commanded, the rolling resistance set. ``value``: a checked action."""
+        if self._compiled is not None:  # the same, compiled (sampling commutes with the rest)
+            self._obs_raw = self._sample_at(self._compiled.before(value))
+            return value
         # The UFPA bench: the windows at the start of this frame; the BB01: the DAQ at its end.
         self._obs_raw = self._sample() if self._sense_first else None
         self.servo.command_angle(value * self.command_limit)
@@ -475,21 +481,27 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
         physics = self.physics
         obs_raw = self._obs_raw if self._sense_first else self._sample()
         self._obs_raw = None
-        self._x_ref = self.reference(physics.time)
-        obs, self._last_readings = self._observe(obs_raw, last_action=value)
-        x = physics.ball_position()
+        t = physics.time
+        self._x_ref = self.reference(t)
+        if self._compiled is not None:
+            x, v, theta, rate, on_beam, warned = self._compiled.after()
+            state: tuple[float, float, float, float] | None = (x, v, theta, rate)
+        else:
+            x, theta, state = physics.ball_position(), physics.beam_angle(), None
+            on_beam, warned = physics.ball_on_beam(), physics.has_warnings()
+        obs, self._last_readings = self._observe(obs_raw, last_action=value, state=state)
         reward, reward_info = self._get_rew(value, x)
         self._last_action = value
         self._theta_cmd = value * self.command_limit
 
         terminated, truncated = False, False
-        info = self._step_info(x)
+        info = self._step_info(x, t, theta)
         info.update(reward_info)
-        if not physics.ball_on_beam():
+        if not on_beam:
             terminated, info["termination"] = True, "ball_left_beam"
         elif abs(x) > physics.params.sensed_travel:
             terminated, info["termination"] = True, "ball_left_sensed_travel"
-        if physics.has_warnings():
+        if warned:
             truncated, info["truncation"] = True, "physics_warning"
             info["physics_warnings"] = physics.warnings()
         return obs, reward, terminated, truncated, info
@@ -504,105 +516,19 @@ class BallBeamEnv(MujocoEnv, utils.EzPickle):
         self._apply_forces()
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
 
-    # --- observation ---------------------------------------------------------------------------
-    def _sample(self) -> np.ndarray | float | tuple[float, float]:
-        """The sensors at the start of the frame: ADC windows, or the true x when ideal.
-
-        The BB01's track: the DAQ's (code, encoder count), or the true (x, θ) when ideal.
-        """
-        physics = self.physics
-        x = physics.ball_position()
-        limit = physics.params.end_stop_x
-        x = min(max(x, -limit), limit)  # a ball pressed into a face reads as touching it
-        if self._track:
-            counts = self.servo.encoder_counts()
-            if self.sensor_kind != "ideal":
-                return np.array([self.sensors.code(x), counts], dtype=np.int32)
-            if self.obs_mode == "adc":
-                return np.array([self.sensors.ideal_code(x), counts], dtype=np.int32)
-            return (x, physics.horn_angle())
-        if self.sensor_kind == "ideal":
-            if self.obs_mode == "adc":
-                return self.sensors.ideal_windows(x)
-            return x
-        # The windows are read within this step (mode filter): one buffer serves every step,
-        # except where they are the observation itself, which must be a fresh array.
-        out = None if self.obs_mode == "adc" else self._windows
-        return self.sensors.adc_windows(physics.time, x, out=out)
-
-    def _observe(
-        self, raw: np.ndarray | float | tuple[float, float], last_action: float = 0.0
-    ) -> tuple[np.ndarray, dict]:
-        physics = self.physics
-        x_ref = self._x_ref
-        if self._track:
-            if isinstance(raw, tuple):
-                x_track, theta_encoder = raw
-            else:
-                x_track = self.sensors.position(int(raw[0]))
-                theta_encoder = int(raw[1]) * self.servo.params.encoder_resolution
-            readings = {"x_track": float(x_track), "theta_encoder": float(theta_encoder)}
-            if self.obs_mode == "sensor":
-                values = [readings["x_track"], readings["theta_encoder"], x_ref, last_action]
-                return np.array(values, dtype=np.float32), readings
-        elif self.sensor_kind == "ideal" and not isinstance(raw, np.ndarray):
-            left_mm, right_mm = self.sensors.distances_mm(raw)
-            readings = {
-                "range_left": left_mm * 1e-3,
-                "range_right": right_mm * 1e-3,
-                "x_fused": float(raw),
-                "reading_valid": 1.0,
-            }
-        else:
-            # The firmware's mode filter, calibration, validity and fusion in one compiled call
-            # (sensor_kernel; the same as the sensors module's functions, tested).
-            left_mm, right_mm, status, x_fused = read_windows(raw, self.sensors.range_lut)
-            readings = {
-                "range_left": left_mm * 1e-3,
-                "range_right": right_mm * 1e-3,
-                "x_fused": x_fused,
-                "reading_valid": 1.0 if status == 0 else 0.0,
-            }
-            if status:  # say why, as the firmware's validity logic sees it
-                readings["reading_status"] = STATUS_NAMES[status]
-        if self.obs_mode == "adc":
-            obs = np.asarray(raw, dtype=self.observation_space.dtype)
-        elif self.obs_mode == "state":
-            obs = np.array(
-                [
-                    physics.ball_position(),
-                    physics.ball_velocity(),
-                    physics.beam_angle(),
-                    physics.beam_rate(),
-                    x_ref,
-                ],
-                dtype=np.float32,
-            )
-        else:
-            obs = np.array(
-                [
-                    readings["range_left"],
-                    readings["range_right"],
-                    readings["x_fused"],
-                    readings["reading_valid"],
-                    x_ref,
-                    last_action,
-                ],
-                dtype=np.float32,
-            )
-        return obs, readings
-
     # --- reward --------------------------------------------------------------------------------
     def _get_rew(self, action: float, x: float) -> tuple[float, dict[str, float]]:
         return reward(self.reward_weights, x - self._x_ref, action, self._last_action)
 
-    def _step_info(self, x: float | None = None) -> dict[str, Any]:
+    def _step_info(
+        self, x: float | None = None, t: float | None = None, theta: float | None = None
+    ) -> dict[str, Any]:
         physics = self.physics
         info: dict[str, Any] = {
-            "t": physics.time,
+            "t": physics.time if t is None else t,
             "x": physics.ball_position() if x is None else x,
             "x_ref": self._x_ref,
-            "theta": physics.beam_angle(),
+            "theta": physics.beam_angle() if theta is None else theta,
             "theta_cmd": getattr(self, "_theta_cmd", 0.0),
             "action_clipped": self._action_clipped,
         }

@@ -1,0 +1,54 @@
+"""The compiled frame (ballbeam_env.frame_kernel) is bit-identical to the Python it stands for."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ballbeam_env.env import BallBeamEnv
+
+
+def _run(env: BallBeamEnv, actions: np.ndarray) -> list:
+    out = [env.reset(seed=5)]
+    for a in actions:
+        step = env.step(a)
+        out.append(step)
+        if step[2] or step[3]:
+            out.append(env.reset())
+    return out
+
+
+def _same(a: object, b: object) -> None:
+    if isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for key in a:
+            _same(a[key], b[key])
+    elif isinstance(a, (tuple, list)):
+        assert len(a) == len(b)
+        for x, y in zip(a, b, strict=True):
+            _same(x, y)
+    elif isinstance(a, np.ndarray):
+        np.testing.assert_array_equal(a, b)
+        assert a.dtype == b.dtype
+    else:
+        assert a == b or (a != a and b != b), (a, b)  # NaN equals NaN here
+
+
+@pytest.mark.parametrize("obs_mode", ["sensor", "adc", "state"])
+@pytest.mark.parametrize("randomize", [False, True])
+@pytest.mark.parametrize("servo", ["gs5515mg", "ideal"])
+def test_compiled_frame_equals_python(obs_mode: str, randomize: bool, servo: str) -> None:
+    kwargs = {"obs_mode": obs_mode, "randomize": randomize, "servo": servo}
+    compiled, python = BallBeamEnv(**kwargs), BallBeamEnv(**kwargs)
+    assert compiled._compiled is not None
+    python._compiled = None  # the Python path
+    actions = np.random.default_rng(3).uniform(-1.3, 1.3, (250, 1)).astype(np.float32)
+    _same(_run(compiled, actions), _run(python, actions))
+    compiled.close()
+    python.close()
+
+
+def test_the_bb01_keeps_the_python_path() -> None:
+    env = BallBeamEnv(preset="quanser")
+    assert env._compiled is None
+    env.close()
