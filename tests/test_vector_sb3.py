@@ -90,3 +90,37 @@ def test_importing_the_vector_package_does_not_import_sb3(tmp_path: object) -> N
         [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True
     )
     assert out.stdout.strip() == "False"
+
+
+def test_batched_training_reward_equals_the_wrapper() -> None:
+    from ballbeam_apps.training.wrappers import TrainingRewardWrapper, training_reward_vec_env
+    from ballbeam_env.vector import BallBeamVectorEnv
+    from ballbeam_env.vector.sb3 import BallBeamSB3VecEnv
+
+    weights = {"tracking": 0.3, "scale": 0.2, "precise": 0.5, "precise_scale": 0.007}
+    weights["terminal"] = 5.0
+    kwargs = {"reset_noise_scale": 0.2, "randomize": True}
+    vector = BallBeamVectorEnv(
+        3, max_episode_steps=30, autoreset_mode="SameStep", workers=1, **kwargs
+    )
+    native = training_reward_vec_env(BallBeamSB3VecEnv(vector), **weights)
+    native.seed(8)
+    reference = _dummy(
+        3,
+        8,
+        lambda e: TrainingRewardWrapper(gym.wrappers.TimeLimit(e.unwrapped, 30), **weights),
+        **kwargs,
+    )
+    native.reset(), reference.reset()
+    rng = np.random.default_rng(4)
+    ends = 0
+    for _ in range(80):
+        a = rng.uniform(-1.2, 1.2, (3, 1)).astype(np.float32)
+        _, r1, d1, _ = native.step(a)
+        _, r2, d2, _ = reference.step(a)
+        np.testing.assert_allclose(r1, r2, rtol=1e-6, atol=1e-7)  # float32 rewards
+        np.testing.assert_array_equal(d1, d2)
+        ends += int(d1.sum())
+    assert ends >= 3
+    native.close()
+    reference.close()

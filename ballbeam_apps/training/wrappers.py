@@ -7,7 +7,7 @@ code the deployed controller runs, so training and deployment see the same input
 
 from __future__ import annotations
 
-import math
+import dataclasses
 from typing import Any
 
 import gymnasium as gym
@@ -15,7 +15,12 @@ import numpy as np
 
 from controllers.ppo import ObservationHistory, ObsLayout
 
-__all__ = ["HistoryWrapper", "TrainingRewardWrapper", "training_reward_vec_env"]
+__all__ = [
+    "HistoryWrapper",
+    "TrainingReward",
+    "TrainingRewardWrapper",
+    "training_reward_vec_env",
+]
 
 
 class HistoryWrapper(gym.Wrapper):
@@ -77,6 +82,8 @@ class TrainingRewardWrapper(gym.Wrapper):
     Parameters
     ----------
     env : gymnasium.Env
+    **weights
+        The fields of :class:`TrainingReward`:
     tracking : float
         Weight of the linear tracking term.
     scale : float
@@ -91,21 +98,9 @@ class TrainingRewardWrapper(gym.Wrapper):
         Penalty for losing the ball (0 = only the lost future reward).
     """
 
-    def __init__(
-        self,
-        env: gym.Env,
-        tracking: float = 0.8,
-        scale: float = 0.2,
-        tilt: float = 0.1,
-        smooth: float = 0.1,
-        precise: float = 0.0,
-        precise_scale: float = 0.02,
-        terminal: float = 0.0,
-    ) -> None:
+    def __init__(self, env: gym.Env, **weights: float) -> None:
         super().__init__(env)
-        self.weights, self.precise, self.terminal = _reward_terms(
-            tracking, scale, tilt, smooth, precise, precise_scale, terminal
-        )
+        self.rule = TrainingReward(**weights)
         self._last = 0.0
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict]:
@@ -114,36 +109,40 @@ class TrainingRewardWrapper(gym.Wrapper):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         obs, _, terminated, truncated, info = self.env.step(action)
-        tracking, scale, tilt, smooth = self.weights
         a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
         error = abs(info["x"] - info["x_ref"])
-        reward = tracking * (1.0 - min(error / scale, 1.0))
-        if self.precise[0]:
-            reward += self.precise[0] * math.exp(-error / self.precise[1])
-        reward += tilt * (1.0 - a * a) + smooth * (1.0 - (0.5 * (a - self._last)) ** 2)
-        if terminated:
-            reward -= self.terminal
+        reward = float(self.rule(a, self._last, error, terminated))
         self._last = a
         return obs, reward, terminated, truncated, info
 
 
-def _reward_terms(
-    tracking: float = 0.8,
-    scale: float = 0.2,
-    tilt: float = 0.1,
-    smooth: float = 0.1,
-    precise: float = 0.0,
-    precise_scale: float = 0.02,
-    terminal: float = 0.0,
-) -> tuple[tuple[float, float, float, float], tuple[float, float], float]:
-    """(tracking, scale, tilt, smooth), (precise, precise_scale), terminal: checked."""
-    if scale <= 0 or precise_scale <= 0:
-        raise ValueError(
-            f"TrainingRewardWrapper: scale={scale} and precise_scale={precise_scale} must "
-            "be > 0 (m)"
-        )
-    weights = (float(tracking), float(scale), float(tilt), float(smooth))
-    return weights, (float(precise), float(precise_scale)), float(terminal)
+@dataclasses.dataclass(frozen=True)
+class TrainingReward:
+    """The weights of :class:`TrainingRewardWrapper`'s reward (its parameters) and the reward
+    itself, for one bench (floats) or a batch (arrays)."""
+
+    tracking: float = 0.8
+    scale: float = 0.2
+    tilt: float = 0.1
+    smooth: float = 0.1
+    precise: float = 0.0
+    precise_scale: float = 0.02
+    terminal: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.scale <= 0 or self.precise_scale <= 0:
+            raise ValueError(
+                f"TrainingRewardWrapper: scale={self.scale} and "
+                f"precise_scale={self.precise_scale} must be > 0 (m)"
+            )
+
+    def __call__(self, a: Any, last: Any, error: Any, terminated: Any) -> Any:
+        """The reward of actions ``a`` (clipped) after ``last``, |x − x_ref| = ``error``, m."""
+        reward = self.tracking * (1.0 - np.minimum(error / self.scale, 1.0))
+        if self.precise:
+            reward = reward + self.precise * np.exp(-error / self.precise_scale)
+        reward = reward + self.tilt * (1.0 - a * a) + self.smooth * (1.0 - (0.5 * (a - last)) ** 2)
+        return reward - self.terminal * np.asarray(terminated, dtype=float)
 
 
 def training_reward_vec_env(venv: Any, **weights: float) -> Any:
@@ -156,7 +155,7 @@ def training_reward_vec_env(venv: Any, **weights: float) -> Any:
     class TrainingRewardVecEnv(VecEnvWrapper):
         def __init__(self) -> None:
             super().__init__(venv)
-            self.weights, self.precise, self.terminal = _reward_terms(**weights)
+            self.rule = TrainingReward(**weights)
             self.base = base_vec_env(venv)
             self._a = np.zeros(venv.num_envs)
             self._last = np.zeros(venv.num_envs)
@@ -176,15 +175,8 @@ def training_reward_vec_env(venv: Any, **weights: float) -> Any:
             if dones.any():  # the step's own x, not the reset's
                 final = info["final_info"]
                 x[dones], x_ref[dones] = final["x"][dones], final["x_ref"][dones]
-            tracking, scale, tilt, smooth = self.weights
-            precise, precise_scale = self.precise
-            a, error = self._a, np.abs(x - x_ref)
-            reward = tracking * (1.0 - np.minimum(error / scale, 1.0))
-            if precise:
-                reward += precise * np.exp(-error / precise_scale)
-            reward += tilt * (1.0 - a * a) + smooth * (1.0 - (0.5 * (a - self._last)) ** 2)
-            reward -= self.terminal * self.base.terminated
-            self._last = np.where(dones, 0.0, a)
+            reward = self.rule(self._a, self._last, np.abs(x - x_ref), self.base.terminated)
+            self._last = np.where(dones, 0.0, self._a)
             return obs, reward.astype(np.float32), dones, infos
 
     return TrainingRewardVecEnv()
