@@ -302,9 +302,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         budget = f", wall budget {args.max_wall:.0f} s" if args.max_wall else ""
         start = f"from {checkpoint} steps" if checkpoint is not None else "new run"
         print(
-            f"ballbeam train: {args.algo} on {run['env_id']} ({source}, {run['n_envs']} envs "
-            f"({run['vec_env']}), "
-            f"seed {args.seed}), {n_timesteps} steps{budget}; {start} in {str(run_dir)!r}",
+            f"ballbeam train: {args.algo} on {run['env_id']} ({source}, {run['n_envs']} envs, "
+            f"seed {args.seed}), {n_timesteps} steps{budget}; {start} in {str(run_dir)!r}; "
+            f"vec env: {run['vec_env']}",
             flush=True,
         )
     set_random_seed(args.seed)

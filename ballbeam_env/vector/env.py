@@ -100,7 +100,7 @@ class BallBeamVectorEnv(VectorEnv):
         self._obs = np.zeros(
             (n, *self.single_observation_space.shape), self.single_observation_space.dtype
         )
-        self._elapsed = np.zeros(n, dtype=np.int64)
+        self._elapsed = [0] * n
         self._autoreset = np.zeros(n, dtype=bool)
         self._results: list[Any] = [None] * n
         self._values = np.zeros(n)
@@ -182,14 +182,15 @@ class BallBeamVectorEnv(VectorEnv):
                 f"bench {i}'s episode has ended: with autoreset_mode=DISABLED reset it "
                 "(reset(options={'reset_mask': mask})) before the next step"
             )
-        resetting = self._autoreset.copy() if mode is AutoresetMode.NEXT_STEP else None
+        resetting = self._autoreset.tolist() if mode is AutoresetMode.NEXT_STEP else None
+        actions = values.tolist()
 
         def job(i: int) -> None:
             env = envs[i]
             if resetting is not None and resetting[i]:
                 results[i] = env.reset()
                 return
-            value = env._begin_frame(env._clip(float(values[i])))  # noqa: SLF001
+            value = env._begin_frame(env._clip(actions[i]))  # noqa: SLF001
             mujoco.mj_step(env.model, env.data, nstep=env.frame_skip)
             results[i] = env._end_frame(value)  # noqa: SLF001
 
@@ -197,37 +198,43 @@ class BallBeamVectorEnv(VectorEnv):
         return self._collect(resetting)
 
     def _collect(
-        self, resetting: np.ndarray | None
+        self, resetting: list[bool] | None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         n = self.num_envs
-        rewards = np.zeros(n)
-        terminated = np.zeros(n, dtype=bool)
-        truncated = np.zeros(n, dtype=bool)
+        rewards, terminated, truncated = [0.0] * n, [False] * n, [False] * n
+        observations: list[Any] = [None] * n
         infos: list[dict[str, Any] | None] = [None] * n
         limit = self.max_episode_steps
-        results = self._results
+        same_step = self.autoreset_mode is AutoresetMode.SAME_STEP
+        results, elapsed = self._results, self._elapsed
         for i in range(n):
             result, results[i] = results[i], None
             if resetting is not None and resetting[i]:
-                self._obs[i], infos[i] = result
-                self._elapsed[i] = 0
+                observations[i], infos[i] = result
+                elapsed[i] = 0
                 continue
             obs, reward, term, trunc, info = result
-            self._elapsed[i] += 1
-            if limit is not None and self._elapsed[i] >= limit:
+            elapsed[i] += 1
+            if limit is not None and elapsed[i] >= limit:
                 trunc = True  # as TimeLimit
             rewards[i], terminated[i], truncated[i] = reward, term, trunc
-            if self.autoreset_mode is AutoresetMode.SAME_STEP and (term or trunc):
+            if same_step and (term or trunc):
                 final = {"final_obs": obs, "final_info": info}
                 obs, info = self.envs[i].reset()
-                self._elapsed[i] = 0
+                elapsed[i] = 0
                 info = {**final, **info}
-            self._obs[i] = obs
-            infos[i] = info
-        done = terminated | truncated
-        same_step = self.autoreset_mode is AutoresetMode.SAME_STEP
+            observations[i], infos[i] = obs, info
+        self._obs[:] = observations
+        term_array, trunc_array = np.array(terminated), np.array(truncated)
+        done = term_array | trunc_array
         self._autoreset = np.zeros_like(done) if same_step else done  # SAME_STEP: reset already
-        return self._obs.copy(), rewards, terminated, truncated, batch_infos(infos, n)
+        return (
+            self._obs.copy(),
+            np.array(rewards, dtype=np.float64),
+            term_array,
+            trunc_array,
+            batch_infos(infos, n),
+        )
 
     # --- the benches --------------------------------------------------------------------------
     def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:

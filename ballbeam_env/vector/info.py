@@ -17,33 +17,38 @@ __all__ = ["batch_infos"]
 _SCALARS = (int, float, bool)
 
 
+_MISSING = object()
+
+
 def batch_infos(infos: list[dict[str, Any] | None], n: int) -> dict[str, Any]:
     """``infos[i]``: bench i's info, or None for a bench without one this step."""
     keys: dict[str, None] = {}
     for info in infos:
         if info:
             keys.update(dict.fromkeys(info))
+    dicts = [info if info is not None else {} for info in infos]
     out: dict[str, Any] = {}
     for key in keys:
-        have = [i for i, info in enumerate(infos) if info is not None and key in info]
-        values = [infos[i][key] for i in have]  # type: ignore[index]
-        first = values[0]
+        values = [info.get(key, _MISSING) for info in dicts]
+        mask = np.array([value is not _MISSING for value in values], dtype=bool)
+        complete = bool(mask.all())
+        have = [value for value in values if value is not _MISSING] if not complete else values
+        first = have[0]
         if isinstance(first, dict):
-            nested: list[dict[str, Any] | None] = [None] * n
-            for i, value in zip(have, values, strict=True):
-                nested[i] = value
-            array: Any = batch_infos(nested, n)
+            array: Any = batch_infos([v if v is not _MISSING else None for v in values], n)
         elif key != "final_obs" and (type(first) in _SCALARS or isinstance(first, np.number)):
-            array = np.zeros(n, dtype=type(first))
-            array[have] = values
+            if complete:
+                array = np.array(values, dtype=type(first))
+            else:
+                array = np.zeros(n, dtype=type(first))
+                array[mask] = have
         elif key != "final_obs" and isinstance(first, np.ndarray):
             array = np.zeros((n, *first.shape), dtype=first.dtype)
-            array[have] = values
+            array[mask] = have
         else:
             array = np.full(n, None, dtype=object)
-            for i, value in zip(have, values, strict=True):
-                array[i] = value
-        mask = np.zeros(n, dtype=bool)
-        mask[have] = True
+            for i, value in enumerate(values):
+                if value is not _MISSING:
+                    array[i] = value
         out[key], out[f"_{key}"] = array, mask
     return out
