@@ -124,3 +124,40 @@ def test_batched_training_reward_equals_the_wrapper() -> None:
     assert ends >= 3
     native.close()
     reference.close()
+
+
+@pytest.mark.parametrize("obs_mode", ["sensor", "state"])
+def test_residual_frame_stack_equals_the_training_wrappers(obs_mode: str) -> None:
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from ballbeam_apps.training.envs import make_env_fn, make_vector_env
+
+    kwargs = {"obs_mode": obs_mode, "reset_noise_scale": 0.2, "randomize": True}
+    residual = {"base": "lqr_fast", "scale": 2.0}  # random actions lose the ball now and then
+    reward = {"tracking": 0.3, "precise": 0.5, "precise_scale": 0.007}
+    native, layout = make_vector_env("BallBeam-v0", kwargs, 2, 4, reward, residual, workers=1)
+    assert layout.base == "lqr_fast" and native.observation_space.shape == (layout.size,)
+    reference = DummyVecEnv(
+        [make_env_fn("BallBeam-v0", kwargs, 4, i, reward, residual) for i in range(2)]
+    )
+    for venv in (native, reference):
+        venv.seed(6)
+    np.testing.assert_array_equal(native.reset(), reference.reset())
+    rng = np.random.default_rng(7)
+    ends = 0
+    for step in range(150):
+        a = rng.uniform(-1.0, 1.0, (2, 1)).astype(np.float32)
+        o1, r1, d1, i1 = native.step(a)
+        o2, r2, d2, i2 = reference.step(a)
+        np.testing.assert_array_equal(o1, o2, err_msg=f"step {step}")
+        np.testing.assert_allclose(r1, r2, rtol=1e-6, atol=1e-7)
+        np.testing.assert_array_equal(d1, d2)
+        for i in np.flatnonzero(d1):
+            np.testing.assert_array_equal(
+                i1[i]["terminal_observation"], i2[i]["terminal_observation"]
+            )
+            assert i1[i]["episode"]["l"] == i2[i]["episode"]["l"]
+        ends += int(d1.sum())
+    assert ends >= 1
+    native.close()
+    reference.close()

@@ -12,9 +12,11 @@ import numpy as np
 from ballbeam_apps.training.wrappers import (
     HistoryWrapper,
     TrainingRewardWrapper,
+    residual_history_vec_env,
     training_reward_vec_env,
 )
 from ballbeam_env.references import Reference, make_reference
+from controllers.ppo import ObsLayout
 
 __all__ = ["MixedReference", "env_kwargs", "make_env_fn", "make_vector_env", "worker_id"]
 
@@ -130,12 +132,14 @@ def make_vector_env(
     n_envs: int,
     n_stack: int,
     reward: dict[str, float] | None = None,
+    residual: dict[str, Any] | None = None,
     workers: int | None = None,
 ) -> tuple[Any, Any]:
-    """(SB3 VecEnv, first bench) of ``n_envs`` benches in this process (ballbeam_env.vector):
-    the optional training reward, ``VecMonitor``, then the batched frame stack; the same
-    order and the same numbers as :func:`make_env_fn`'s wrappers (not seeded here: the
-    algorithm seeds it, bench i with seed + i, as SB3 seeds its vector envs)."""
+    """(SB3 VecEnv, the policy's observation layout) of ``n_envs`` benches in this process
+    (ballbeam_env.vector): the optional training reward, ``VecMonitor``, then the batched frame
+    stack (residual or not); the same order and the same numbers as :func:`make_env_fn`'s
+    wrappers (not seeded here: the algorithm seeds it, bench i with seed + i, as SB3 seeds
+    its vector envs)."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     import ballbeam_env  # noqa: F401 - registers the ids
@@ -156,6 +160,11 @@ def make_vector_env(
     if reward:
         venv = training_reward_vec_env(venv, **reward)
     venv = VecMonitor(venv)
+    bench = vector.envs[0]
+    if residual:
+        scale = float(residual.get("scale", 0.5))
+        layout = ObsLayout.for_env(bench, max(n_stack, 1), residual["base"], scale)
+        return residual_history_vec_env(venv, layout), layout
     if n_stack > 0:
-        venv = HistoryVecEnv(venv, n_stack)
-    return venv, vector.envs[0]
+        return HistoryVecEnv(venv, n_stack), ObsLayout.for_env(bench, n_stack)
+    return venv, ObsLayout.for_env(bench, 1)

@@ -86,8 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="vector: all benches in this process (ballbeam_env.vector, threads); subproc: "
         "SB3's SubprocVecEnv of single envs; dummy: SB3's DummyVecEnv (default: the yml's "
-        "vec_env, else vector; subproc for a residual policy, whose base controllers run per "
-        "env)",
+        "vec_env, else vector)",
     )
     p.add_argument(
         "--workers",
@@ -193,16 +192,10 @@ def _resume_point(args: argparse.Namespace, run_dir: Path) -> tuple[int | None, 
 
 
 def vec_env_kind(hp: dict[str, Any]) -> str:
-    """The vector env a run uses: the yml's/option's ``vec_env``, else ``vector`` (``subproc``
-    for a residual policy: its base controllers run in each single env's wrapper)."""
-    kind = hp.get("vec_env") or ("subproc" if hp.get("residual") else "vector")
+    """The vector env a run uses: the yml's or the option's ``vec_env``, else ``vector``."""
+    kind = hp.get("vec_env") or "vector"
     if kind not in VEC_ENVS:
         raise SystemExit(f"vec_env={kind!r}; allowed: {', '.join(VEC_ENVS)}")
-    if kind == "vector" and hp.get("residual"):
-        raise SystemExit(
-            "vec_env=vector does not run residual policies (their base controllers run per "
-            "env): use --vec-env subproc, or --set residual=null for a plain policy"
-        )
     return kind
 
 
@@ -216,10 +209,10 @@ def _vec_env(
     reward = hp.get("reward") or None
     residual = hp.get("residual") or None
     if run["vec_env"] == "vector":
-        raw, bench = make_vector_env(
-            args.env, run["env_kwargs"], n_envs, n_stack, reward, getattr(args, "workers", None)
+        workers = getattr(args, "workers", None)
+        return make_vector_env(
+            args.env, run["env_kwargs"], n_envs, n_stack, reward, residual, workers
         )
-        return raw, ObsLayout.for_env(bench, max(n_stack, 1))
     fns = [
         make_env_fn(args.env, run["env_kwargs"], n_stack, i, reward, residual)
         for i in range(n_envs)

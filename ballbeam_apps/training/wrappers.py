@@ -19,6 +19,7 @@ __all__ = [
     "HistoryWrapper",
     "TrainingReward",
     "TrainingRewardWrapper",
+    "residual_history_vec_env",
     "training_reward_vec_env",
 ]
 
@@ -180,3 +181,36 @@ def training_reward_vec_env(venv: Any, **weights: float) -> Any:
             return obs, reward.astype(np.float32), dones, infos
 
     return TrainingRewardVecEnv()
+
+
+def residual_history_vec_env(venv: Any, layout: ObsLayout) -> Any:
+    """:class:`HistoryWrapper`'s residual frame stack for a whole batch (an SB3 ``VecEnv``
+    over a :class:`ballbeam_env.vector.sb3.BallBeamSB3VecEnv`): each bench's base controller
+    (rebuilt for each episode's plant) acts on the bench's own observation and info; the
+    frames, the applied actions and the terminal observations are :class:`HistoryWrapper`'s."""
+    from ballbeam_env.vector.sb3 import HistoryVecEnv
+
+    class ResidualHistoryVecEnv(HistoryVecEnv):
+        def __init__(self) -> None:
+            super().__init__(venv, layout.n_stack, extra=1)
+            self.layout = layout
+            self._bases: list[Any] = [None] * venv.num_envs
+            self._base_actions = np.zeros(venv.num_envs)
+
+        def _applied(self, actions: np.ndarray) -> np.ndarray:
+            base, apply = self._base_actions.tolist(), self.layout.apply
+            return np.array([apply(b, a) for b, a in zip(base, actions.tolist(), strict=True)])
+
+        def _restart(self, benches: Any) -> None:
+            for i in benches:
+                self._bases[i] = self.layout.make_base(self.vector.envs[i])
+
+        def _extra(self, benches: Any, obs: np.ndarray, infos: Any) -> np.ndarray:
+            out = np.empty(len(benches))
+            for row, (i, info) in enumerate(zip(benches, infos, strict=True)):
+                action = self._bases[i].act(obs[row], info)
+                out[row] = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
+            self._base_actions[list(benches)] = out
+            return out
+
+    return ResidualHistoryVecEnv()

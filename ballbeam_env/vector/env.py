@@ -103,6 +103,10 @@ class BallBeamVectorEnv(VectorEnv):
         self._elapsed = [0] * n
         self._autoreset = np.zeros(n, dtype=bool)
         self._results: list[Any] = [None] * n
+        self.bench_infos: list[dict[str, Any] | None] = [None] * n
+        """Each bench's own info of the last step or reset (None: not reset), as the single
+        env gives it; with SAME_STEP, an ended bench's reset info with ``final_obs`` and
+        ``final_info``."""
         self._values = np.zeros(n)
 
     # --- reset --------------------------------------------------------------------------------
@@ -148,6 +152,7 @@ class BallBeamVectorEnv(VectorEnv):
             self._elapsed[i] = 0
             self._autoreset[i] = False
             results[i] = None
+        self.bench_infos = infos
         return self._obs.copy(), batch_infos(infos, n)
 
     # --- step ---------------------------------------------------------------------------------
@@ -225,6 +230,7 @@ class BallBeamVectorEnv(VectorEnv):
                 info = {**final, **info}
             observations[i], infos[i] = obs, info
         self._obs[:] = observations
+        self.bench_infos = infos
         term_array, trunc_array = np.array(terminated), np.array(truncated)
         done = term_array | trunc_array
         self._autoreset = np.zeros_like(done) if same_step else done  # SAME_STEP: reset already

@@ -118,40 +118,72 @@ class HistoryVecEnv(VecEnvWrapper):
 
     Each frame is the bench's observation, then its previous action (applied, clipped to
     [-1, 1]) unless ``obs_mode="sensor"``, whose observation carries it already.
+
+    Subclasses add ``extra`` values to each frame (a residual policy's base action) through
+    :meth:`_extra`, apply their own action rule in :meth:`_applied` and hear of a bench's new
+    episode in :meth:`_restart`.
     """
 
-    def __init__(self, venv: VecEnv, n_stack: int) -> None:
-        vector = base_vec_env(venv).vector
-        obs_dim = int(np.prod(vector.single_observation_space.shape))
-        append_action = vector.envs[0].obs_mode != "sensor"
-        self.history = BatchedHistory(venv.num_envs, n_stack, obs_dim, append_action)
+    def __init__(self, venv: VecEnv, n_stack: int, extra: int = 0) -> None:
+        self.vector = base_vec_env(venv).vector
+        obs_dim = int(np.prod(self.vector.single_observation_space.shape))
+        append_action = self.vector.envs[0].obs_mode != "sensor"
+        self.history = BatchedHistory(venv.num_envs, n_stack, obs_dim, append_action, extra)
         space = gym.spaces.Box(-np.inf, np.inf, shape=(self.history.size,), dtype=np.float32)
         super().__init__(venv, observation_space=space)
         self._last = np.zeros(venv.num_envs)
 
+    # --- hooks ---------------------------------------------------------------------------------
+    def _applied(self, actions: np.ndarray) -> np.ndarray:
+        """The actions the benches receive (float64, one per bench): the policy's, clipped."""
+        return np.clip(actions, -1.0, 1.0)
+
+    def _extra(
+        self, benches: Sequence[int], obs: np.ndarray, infos: Sequence[dict[str, Any]]
+    ) -> np.ndarray | None:
+        """The extra values of these benches' newest frames (None: no extra values)."""
+        return None
+
+    def _restart(self, benches: Sequence[int]) -> None:
+        """These benches start an episode (after reset, or after an episode's end)."""
+
+    # --- VecEnv --------------------------------------------------------------------------------
     def reset(self) -> np.ndarray:
         obs = self.venv.reset()
+        benches = range(self.num_envs)
+        self._restart(benches)
         self.history.reset()
         self._last[:] = 0.0
-        return self.history.push(obs, self._last)
+        extra = self._extra(benches, obs, self.vector.bench_infos)  # type: ignore[arg-type]
+        return self.history.push(obs, self._last, extra)
 
     def step_async(self, actions: np.ndarray) -> None:
         a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs)
-        self._last = np.clip(a, -1.0, 1.0)
-        self.venv.step_async(actions)
+        self._last = self._applied(a)
+        self.venv.step_async(self._last.astype(np.float32).reshape(self.num_envs, 1))
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         obs, rewards, dones, infos = self.venv.step_wait()
+        bench_infos = self.vector.bench_infos
+        benches = range(self.num_envs)
         if not dones.any():
-            return self.history.push(obs, self._last), rewards, dones, infos
-        last_frames = obs.copy()
-        for i in np.flatnonzero(dones):
+            extra = self._extra(benches, obs, bench_infos)  # type: ignore[arg-type]
+            return self.history.push(obs, self._last, extra), rewards, dones, infos
+        ended = [int(i) for i in np.flatnonzero(dones)]
+        last_frames, last_infos = obs.copy(), list(bench_infos)
+        for i in ended:  # the episode's last frame, before the same-step reset
             last_frames[i] = infos[i]["terminal_observation"]
-        stacked = self.history.push(last_frames, self._last)
-        for i in np.flatnonzero(dones):
+            last_infos[i] = bench_infos[i]["final_info"]  # type: ignore[index]
+        stacked = self.history.push(
+            last_frames, self._last, self._extra(benches, last_frames, last_infos)
+        )
+        for i in ended:
             infos[i]["terminal_observation"] = stacked[i].copy()
+        self._restart(ended)
         self.history.reset(dones)
-        stacked[dones] = self.history.push(obs[dones], np.zeros(int(dones.sum())), mask=dones)
+        reset_infos = [bench_infos[i] for i in ended]
+        extra = self._extra(ended, obs[dones], reset_infos)  # type: ignore[arg-type]
+        stacked[dones] = self.history.push(obs[dones], np.zeros(len(ended)), extra, mask=dones)
         self._last[dones] = 0.0
         return stacked, rewards, dones, infos
 
