@@ -281,7 +281,7 @@ def main(argv: list[str] | None = None) -> int:
             (
                 f"env step, obs_mode={mode}",
                 us,
-                f"{us / raw_us:.2f} × raw (≤ 2), {rt:.0f} × real time (≥ {REAL_TIME_TARGET:.0f})",
+                f"{us / raw_us:.2f} × raw (≤ 1.3), {rt:.0f} × real time (≥ {REAL_TIME_TARGET:.0f})",
             )
         )
     parts = measure_parts(frames)

@@ -97,13 +97,14 @@ def measure_vector(
     return {key: best[key] / runners[key][2] * 1e6 for key in runners}
 
 
-_RATE = re.compile(r"\((\d+) steps/s this session\)")
+_RATE = re.compile(r"(\d+) steps/s in learn")
 
 
 def measure_training(total_steps: int, overrides: tuple[str, ...]) -> float | None:
-    """Env steps/s of one whole ``ballbeam train --algo ppo`` run (model set-up, rollouts,
-    learner, the final save), with ``--set overrides``; None if SB3 is not installed or the
-    run fails (its output is printed)."""
+    """Env steps/s of one ``ballbeam train --algo ppo`` run with ``--set overrides``: the wall
+    clock of its ``learn()`` (rollouts and learner, as the run reports it; the set-up before
+    and the saves after are left out); None if SB3 is not installed or the run fails (its
+    output is printed)."""
     try:
         import stable_baselines3  # noqa: F401
     except ImportError:

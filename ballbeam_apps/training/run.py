@@ -307,6 +307,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     model, venv = _model(args, hp, raw, run_dir, checkpoint)
     callbacks = make_callbacks(run, layout, clock, evaluate=not args.no_eval)
     remaining = n_timesteps - int(model.num_timesteps)
+    learn_start, learned_from = time.perf_counter(), int(model.num_timesteps)
     if remaining > 0:
         model.learn(
             total_timesteps=remaining,
@@ -315,6 +316,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             reset_num_timesteps=checkpoint is None,
             progress_bar=not args.no_progress,
         )
+    learn_s = time.perf_counter() - learn_start
+    learn_rate = (model.num_timesteps - learned_from) / max(learn_s, 1e-9)
     callbacks[0].save()  # a final checkpoint, so that --resume with more steps continues it
     final = run_dir / "final" / "final_model.zip"
     card = make_card(model, args.algo, layout, run)
@@ -326,7 +329,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         rate = (model.num_timesteps - (checkpoint or 0)) / max(time.perf_counter() - t_start, 1e-9)
         print(
             f"trained {model.num_timesteps} steps, {wall:.0f} s wall in total "
-            f"({rate:.0f} steps/s this session); run dir {str(run_dir)!r}",
+            f"({rate:.0f} steps/s this session, {learn_rate:.0f} steps/s in learn: rollouts and "
+            f"updates); run dir {str(run_dir)!r}",
             flush=True,
         )
     venv.close()

@@ -1,0 +1,54 @@
+"""``ballbeam perf``'s vector-env and PPO-training figures: they run and print (no timings are
+asserted: speed is measured, not tested)."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from ballbeam_apps import perf, perf_vector
+
+
+def test_measure_vector_gives_every_case() -> None:
+    calls = []
+
+    def raw() -> float:
+        calls.append(1)
+        return 1e-3
+
+    times = perf_vector.measure_vector(20, raw, 10, sizes=(1, 4), workers=(1, 2), rounds=1)
+    assert set(times) == {"raw", (1, 1), (1, 2), (4, 1), (4, 2)}
+    assert times["raw"] == pytest.approx(100.0)  # 1 ms for 10 frames
+    assert all(value > 0 for value in times.values()) and len(calls) == 2
+
+
+def test_measure_training_runs_ballbeam_train_and_reads_its_rate(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    seen = {}
+
+    def fake_run(command: list[str], **kwargs: object) -> subprocess.CompletedProcess:
+        seen["command"], seen["cwd"] = command, kwargs["cwd"]
+        out = (
+            "trained 512 steps, 3 s wall in total (150 steps/s this session, 171 steps/s in "
+            "learn: rollouts and updates); run dir 'x'\n"
+        )
+        return subprocess.CompletedProcess(command, 0, out, "")
+
+    monkeypatch.setattr(perf_vector.subprocess, "run", fake_run)
+    assert perf_vector.measure_training(512, perf_vector.PPO_VECTOR) == 171.0
+    command = seen["command"]
+    assert command[2:5] == ["ballbeam_apps.cli", "train", "--algo"]
+    assert command[command.index("--timesteps") + 1] == "512"
+    assert command[-len(perf_vector.PPO_VECTOR) :] == list(perf_vector.PPO_VECTOR)
+    assert not Path(str(seen["cwd"])).exists()  # a temporary folder, removed
+
+
+def test_perf_prints_the_vector_table(capsys: pytest.CaptureFixture) -> None:
+    perf._print_vector(frames=10, bench_steps=16, rounds=1)
+    out = capsys.readouterr().out
+    assert "native vector env (ballbeam_env.vector)" in out
+    for n in (1, 8, 32, 64):
+        assert any(line.split()[:1] == [str(n)] for line in out.splitlines())
