@@ -30,8 +30,11 @@ def batch_infos(infos: list[dict[str, Any] | None], n: int) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key in keys:
         values = [info.get(key, _MISSING) for info in dicts]
-        mask = np.array([value is not _MISSING for value in values], dtype=bool)
-        complete = bool(mask.all())
+        complete = not any(value is _MISSING for value in values)  # the common case
+        if complete:
+            mask = np.ones(n, dtype=bool)
+        else:
+            mask = np.array([value is not _MISSING for value in values], dtype=bool)
         have = [value for value in values if value is not _MISSING] if not complete else values
         first = have[0]
         if isinstance(first, dict):
