@@ -89,7 +89,9 @@ def test_killed_training_keeps_its_checkpoints_and_resumes(tmp_path: Path) -> No
     assert not (run / "final").exists(), "the killed run must not look finished"
     # Every checkpoint that has its state file is whole: the model loads as a zip archive and
     # its normalisation statistics are there.
-    complete = sorted(int(p.name.split("_")[1]) for p in states.glob("state_*_steps.json"))
+    complete = sorted(
+        int(p.name.split("_")[1]) for p in states.glob("state_*_steps.json")
+    )
     for steps in complete:
         with zipfile.ZipFile(states / f"model_{steps}_steps.zip") as archive:
             assert archive.testzip() is None
