@@ -154,6 +154,7 @@ def make_vector_env(
         workers=workers,
         max_episode_steps=spec.max_episode_steps,
         autoreset_mode="SameStep",
+        batch_info=False,
         **{**spec.kwargs, **env_kwargs(kwargs)},
     )
     venv: Any = BallBeamSB3VecEnv(vector)

@@ -171,11 +171,13 @@ def training_reward_vec_env(venv: Any, **weights: float) -> Any:
 
         def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
             obs, _, dones, infos = self.venv.step_wait()
-            info = self.base.batched_info
-            x, x_ref = info["x"].copy(), info["x_ref"].copy()
-            if dones.any():  # the step's own x, not the reset's
-                final = info["final_info"]
-                x[dones], x_ref[dones] = final["x"][dones], final["x_ref"][dones]
+            # The step's own x, x_ref (an ended bench's info is its reset's, with final_info).
+            steps = [
+                info["final_info"] if done else info
+                for info, done in zip(self.base.vector.bench_infos, dones.tolist(), strict=True)
+            ]
+            x = np.array([info["x"] for info in steps])
+            x_ref = np.array([info["x_ref"] for info in steps])
             reward = self.rule(self._a, self._last, np.abs(x - x_ref), self.base.terminated)
             self._last = np.where(dones, 0.0, self._a)
             return obs, reward.astype(np.float32), dones, infos

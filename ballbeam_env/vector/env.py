@@ -50,6 +50,9 @@ class BallBeamVectorEnv(VectorEnv):
         ``SAME_STEP``: the bench is reset within the step that ended its episode; the last
         observation and info are in ``info["final_obs"]`` / ``info["final_info"]``.
         ``DISABLED``: reset ended benches yourself (``reset(options={"reset_mask": mask})``).
+    batch_info : bool, default True
+        False: ``reset`` and ``step`` return an empty info (skip its batching); each bench's
+        own info is in :attr:`bench_infos` either way.
     **env_kwargs
         Arguments of :class:`~ballbeam_env.env.BallBeamEnv` (``obs_mode``, ``randomize``,
         ``preset``, ...): each bench gets its own deep copy (a reference object, too).
@@ -69,6 +72,7 @@ class BallBeamVectorEnv(VectorEnv):
         workers: int | None = None,
         max_episode_steps: int | None = None,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        batch_info: bool = True,
         **env_kwargs: Any,
     ) -> None:
         self.num_envs = positive_int("num_envs", num_envs, "(benches)")
@@ -82,6 +86,7 @@ class BallBeamVectorEnv(VectorEnv):
                 f"autoreset_mode={autoreset_mode!r}; allowed: a gymnasium.vector.AutoresetMode "
                 f"or one of {allowed}"
             ) from None
+        self.batch_info = bool(batch_info)
         self.envs = [BallBeamEnv(**copy.deepcopy(env_kwargs)) for _ in range(self.num_envs)]
         first = self.envs[0]
         self.max_episode_steps = max_episode_steps
@@ -153,7 +158,7 @@ class BallBeamVectorEnv(VectorEnv):
             self._autoreset[i] = False
             results[i] = None
         self.bench_infos = infos
-        return self._obs.copy(), batch_infos(infos, n)
+        return self._obs.copy(), batch_infos(infos, n) if self.batch_info else {}
 
     # --- step ---------------------------------------------------------------------------------
     def _checked_actions(self, actions: object) -> np.ndarray:
@@ -239,7 +244,7 @@ class BallBeamVectorEnv(VectorEnv):
             np.array(rewards, dtype=np.float64),
             term_array,
             trunc_array,
-            batch_infos(infos, n),
+            batch_infos(infos, n) if self.batch_info else {},
         )
 
     # --- the benches --------------------------------------------------------------------------

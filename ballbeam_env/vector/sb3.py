@@ -4,8 +4,9 @@ Imported only by :func:`ballbeam_env.vector.sb3_vec_env` (SB3 is the optional ex
 
 * :class:`BallBeamSB3VecEnv`: the vector env (autoreset ``SAME_STEP``, what SB3 expects) as a
   ``VecEnv``. ``infos[i]`` holds only what SB3 reads (``terminal_observation``,
-  ``TimeLimit.truncated``); the whole batched info of the last step is ``batched_info`` (the
-  Gymnasium layout: arrays with ``_key`` masks, ``final_info`` for the benches that ended).
+  ``TimeLimit.truncated``); the whole info of the last step is ``batched_info`` (batched on
+  first use, the Gymnasium layout: arrays with ``_key`` masks, ``final_info`` for the benches
+  that ended), each bench's own in ``vector.bench_infos``.
 * :class:`HistoryVecEnv`: the batched frame stack (:class:`~ballbeam_env.vector.BatchedHistory`,
   the layout of ``controllers.ppo.ObservationHistory``); a stack's terminal observation ends
   with the episode's last frame, as SB3's ``VecFrameStack`` gives it.
@@ -23,6 +24,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor, 
 
 from ballbeam_env.vector.env import BallBeamVectorEnv
 from ballbeam_env.vector.history import BatchedHistory
+from ballbeam_env.vector.info import batch_infos
 
 __all__ = ["BallBeamSB3VecEnv", "HistoryVecEnv", "base_vec_env", "sb3_vec_env"]
 
@@ -42,17 +44,20 @@ class BallBeamSB3VecEnv(VecEnv):
         super().__init__(
             vector.num_envs, vector.single_observation_space, vector.single_action_space
         )
-        self.batched_info: dict[str, Any] = {}
         self.terminated = np.zeros(vector.num_envs, dtype=bool)
         """The last step's terminations (``dones`` also holds the truncations)."""
         self._actions: np.ndarray | None = None
+
+    @property
+    def batched_info(self) -> dict[str, Any]:
+        """The info of the last step or reset, batched (the Gymnasium layout)."""
+        return batch_infos(self.vector.bench_infos, self.num_envs)
 
     def reset(self) -> np.ndarray:
         seeds = [None if s is None else int(s) for s in self._seeds]
         seed = None if all(s is None for s in seeds) else seeds
         obs, info = self.vector.reset(seed=seed)
         self._reset_seeds()
-        self.batched_info = info
         self.reset_infos = [{} for _ in range(self.num_envs)]
         return obs
 
@@ -61,13 +66,13 @@ class BallBeamSB3VecEnv(VecEnv):
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         obs, rewards, terminated, truncated, info = self.vector.step(self._actions)
-        self.batched_info, self.terminated = info, terminated
+        self.terminated = terminated
         dones = terminated | truncated
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if dones.any():
-            final = info["final_obs"]
+            bench_infos = self.vector.bench_infos
             for i in np.flatnonzero(dones):
-                infos[i]["terminal_observation"] = final[i]
+                infos[i]["terminal_observation"] = bench_infos[i]["final_obs"]  # type: ignore[index]
                 infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
         return obs, rewards.astype(np.float32), dones, infos
 
@@ -226,6 +231,7 @@ def sb3_vec_env(
         workers=workers,
         max_episode_steps=max_episode_steps,
         autoreset_mode=AutoresetMode.SAME_STEP,
+        batch_info=False,
         **env_kwargs,
     )
     venv: VecEnv = BallBeamSB3VecEnv(vector)
