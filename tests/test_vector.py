@@ -174,3 +174,12 @@ def test_batched_history_matches_the_deployed_history() -> None:
         out = batched.push(obs, last)
         for i, h in enumerate(singles):
             np.testing.assert_array_equal(out[i], h.push(obs[i], float(last[i])))
+
+
+def test_batch_info_off_keeps_each_bench_info() -> None:
+    vec = BallBeamVectorEnv(2, workers=1, batch_info=False)
+    _, info = vec.reset(seed=0)
+    assert info == {} and all(isinstance(d, dict) and "x" in d for d in vec.bench_infos)
+    _, _, _, _, info = vec.step(np.zeros((2, 1), dtype=np.float32))
+    assert info == {} and [round(d["t"], 9) for d in vec.bench_infos] == [0.04, 0.04]
+    vec.close()
