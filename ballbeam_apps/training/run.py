@@ -2,7 +2,8 @@
 
 stable-baselines3 PPO (``--algo ppo``, a frame stack of past observations and actions),
 RecurrentPPO from sb3-contrib (``--algo ppo_lstm``) or SAC (``--algo sac``) on the full bench
-with domain randomisation, ``SubprocVecEnv`` over the cores, ``VecNormalize``, seeded, with
+with domain randomisation, the native vector env over the cores (``ballbeam_env.vector``;
+``--vec-env subproc``: SB3's ``SubprocVecEnv``), ``VecNormalize``, seeded, with
 TensorBoard logs, checkpoints and ``--resume``, a progress bar, and an evaluation callback on
 fixed cases that keeps the best model. Hyperparameters: :mod:`ballbeam_apps.training.config`.
 
