@@ -2,7 +2,8 @@
 
 stable-baselines3 PPO (``--algo ppo``, a frame stack of past observations and actions),
 RecurrentPPO from sb3-contrib (``--algo ppo_lstm``) or SAC (``--algo sac``) on the full bench
-with domain randomisation, ``SubprocVecEnv`` over the cores, ``VecNormalize``, seeded, with
+with domain randomisation, the native vector env over the cores (``ballbeam_env.vector``;
+``--vec-env subproc``: SB3's ``SubprocVecEnv``), ``VecNormalize``, seeded, with
 TensorBoard logs, checkpoints and ``--resume``, a progress bar, and an evaluation callback on
 fixed cases that keeps the best model. Hyperparameters: :mod:`ballbeam_apps.training.config`.
 
@@ -41,12 +42,14 @@ from ballbeam_apps.training.config import (
     merge,
     parse_overrides,
 )
-from ballbeam_apps.training.envs import make_env_fn
+from ballbeam_apps.training.envs import make_env_fn, make_vector_env
 from ballbeam_apps.training.evaluation import DEFAULT_SETTLE_WEIGHT, check_settle_scope
 from ballbeam_apps.training.wrappers import HistoryWrapper
 from controllers.ppo import ObsLayout, algorithm_class
 
-__all__ = ["build_parser", "main"]
+__all__ = ["VEC_ENVS", "build_parser", "main"]
+
+VEC_ENVS = ("vector", "subproc", "dummy")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -80,9 +83,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--vec-env",
-        choices=("subproc", "dummy"),
+        choices=VEC_ENVS,
         default=None,
-        help="worker processes or one process (default: the yml's vec_env, else subproc)",
+        help="vector: all benches in this process (ballbeam_env.vector, threads); subproc: "
+        "SB3's SubprocVecEnv of single envs; dummy: SB3's DummyVecEnv (default: the yml's "
+        "vec_env, else vector)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="threads of the vector env (default: all cores)",
     )
     p.add_argument("--seed", type=int, default=1, help="RNG seed of the run")
     p.add_argument("--log-dir", default="runs", help="parent folder of the run directory")
@@ -144,6 +155,7 @@ def _run_settings(args: argparse.Namespace, hp: dict[str, Any], run_dir: Path) -
         "env_kwargs": dict(hp.get("env_kwargs") or {}),
         "seed": args.seed,
         "n_envs": int(hp.get("n_envs", 2)),
+        "vec_env": vec_env_kind(hp),
         "run_dir": str(run_dir),
         "eval_freq": int(float(hp.get("eval_freq", 100_000))),
         "eval_randomized": int(hp.get("eval_randomized", 0)),
@@ -180,6 +192,14 @@ def _resume_point(args: argparse.Namespace, run_dir: Path) -> tuple[int | None, 
     return checkpoint, previous_wall
 
 
+def vec_env_kind(hp: dict[str, Any]) -> str:
+    """The vector env a run uses: the yml's or the option's ``vec_env``, else ``vector``."""
+    kind = hp.get("vec_env") or "vector"
+    if kind not in VEC_ENVS:
+        raise SystemExit(f"vec_env={kind!r}; allowed: {', '.join(VEC_ENVS)}")
+    return kind
+
+
 def _vec_env(
     args: argparse.Namespace, hp: dict[str, Any], run: dict[str, Any]
 ) -> tuple[Any, ObsLayout]:
@@ -189,11 +209,16 @@ def _vec_env(
     n_envs, n_stack = run["n_envs"], int(hp.get("frame_stack", 1))
     reward = hp.get("reward") or None
     residual = hp.get("residual") or None
+    if run["vec_env"] == "vector":
+        workers = getattr(args, "workers", None)
+        return make_vector_env(
+            args.env, run["env_kwargs"], n_envs, n_stack, reward, residual, workers
+        )
     fns = [
         make_env_fn(args.env, run["env_kwargs"], n_stack, i, reward, residual)
         for i in range(n_envs)
     ]
-    if hp.get("vec_env", "subproc") == "subproc" and n_envs > 1:
+    if run["vec_env"] == "subproc" and n_envs > 1:
         raw = SubprocVecEnv(fns, start_method="forkserver")
     else:
         raw = DummyVecEnv(fns)
@@ -272,7 +297,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         start = f"from {checkpoint} steps" if checkpoint is not None else "new run"
         print(
             f"ballbeam train: {args.algo} on {run['env_id']} ({source}, {run['n_envs']} envs, "
-            f"seed {args.seed}), {n_timesteps} steps{budget}; {start} in {str(run_dir)!r}",
+            f"seed {args.seed}), {n_timesteps} steps{budget}; {start} in {str(run_dir)!r}; "
+            f"vec env: {run['vec_env']}",
             flush=True,
         )
     set_random_seed(args.seed)
@@ -285,6 +311,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         run, layout, clock, evaluate=not args.no_eval, progress=not args.no_progress
     )
     remaining = n_timesteps - int(model.num_timesteps)
+    learn_start, learned_from = time.perf_counter(), int(model.num_timesteps)
     if remaining > 0:
         model.learn(
             total_timesteps=remaining,
@@ -293,6 +320,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             reset_num_timesteps=checkpoint is None,
             progress_bar=False,
         )
+    learn_s = time.perf_counter() - learn_start
+    learn_rate = (model.num_timesteps - learned_from) / max(learn_s, 1e-9)
     callbacks[0].save()  # a final checkpoint, so that --resume with more steps continues it
     final = run_dir / "final" / "final_model.zip"
     card = make_card(model, args.algo, layout, run)
@@ -304,7 +333,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         rate = (model.num_timesteps - (checkpoint or 0)) / max(time.perf_counter() - t_start, 1e-9)
         print(
             f"trained {model.num_timesteps} steps, {wall:.0f} s wall in total "
-            f"({rate:.0f} steps/s this session); run dir {str(run_dir)!r}",
+            f"({rate:.0f} steps/s this session, {learn_rate:.0f} steps/s in learn: rollouts and "
+            f"updates); run dir {str(run_dir)!r}",
             flush=True,
         )
     venv.close()

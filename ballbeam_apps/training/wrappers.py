@@ -7,7 +7,7 @@ code the deployed controller runs, so training and deployment see the same input
 
 from __future__ import annotations
 
-import math
+import dataclasses
 from typing import Any
 
 import gymnasium as gym
@@ -15,7 +15,13 @@ import numpy as np
 
 from controllers.ppo import ObservationHistory, ObsLayout
 
-__all__ = ["HistoryWrapper", "TrainingRewardWrapper"]
+__all__ = [
+    "HistoryWrapper",
+    "TrainingReward",
+    "TrainingRewardWrapper",
+    "residual_history_vec_env",
+    "training_reward_vec_env",
+]
 
 
 class HistoryWrapper(gym.Wrapper):
@@ -77,6 +83,8 @@ class TrainingRewardWrapper(gym.Wrapper):
     Parameters
     ----------
     env : gymnasium.Env
+    **weights
+        The fields of :class:`TrainingReward`:
     tracking : float
         Weight of the linear tracking term.
     scale : float
@@ -91,26 +99,9 @@ class TrainingRewardWrapper(gym.Wrapper):
         Penalty for losing the ball (0 = only the lost future reward).
     """
 
-    def __init__(
-        self,
-        env: gym.Env,
-        tracking: float = 0.8,
-        scale: float = 0.2,
-        tilt: float = 0.1,
-        smooth: float = 0.1,
-        precise: float = 0.0,
-        precise_scale: float = 0.02,
-        terminal: float = 0.0,
-    ) -> None:
+    def __init__(self, env: gym.Env, **weights: float) -> None:
         super().__init__(env)
-        if scale <= 0 or precise_scale <= 0:
-            raise ValueError(
-                f"TrainingRewardWrapper: scale={scale} and precise_scale={precise_scale} must "
-                "be > 0 (m)"
-            )
-        self.weights = (float(tracking), float(scale), float(tilt), float(smooth))
-        self.precise = (float(precise), float(precise_scale))
-        self.terminal = float(terminal)
+        self.rule = TrainingReward(**weights)
         self._last = 0.0
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict]:
@@ -119,14 +110,109 @@ class TrainingRewardWrapper(gym.Wrapper):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         obs, _, terminated, truncated, info = self.env.step(action)
-        tracking, scale, tilt, smooth = self.weights
         a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
         error = abs(info["x"] - info["x_ref"])
-        reward = tracking * (1.0 - min(error / scale, 1.0))
-        if self.precise[0]:
-            reward += self.precise[0] * math.exp(-error / self.precise[1])
-        reward += tilt * (1.0 - a * a) + smooth * (1.0 - (0.5 * (a - self._last)) ** 2)
-        if terminated:
-            reward -= self.terminal
+        reward = float(self.rule(a, self._last, error, terminated))
         self._last = a
         return obs, reward, terminated, truncated, info
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainingReward:
+    """The weights of :class:`TrainingRewardWrapper`'s reward (its parameters) and the reward
+    itself, for one bench (floats) or a batch (arrays)."""
+
+    tracking: float = 0.8
+    scale: float = 0.2
+    tilt: float = 0.1
+    smooth: float = 0.1
+    precise: float = 0.0
+    precise_scale: float = 0.02
+    terminal: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.scale <= 0 or self.precise_scale <= 0:
+            raise ValueError(
+                f"TrainingRewardWrapper: scale={self.scale} and "
+                f"precise_scale={self.precise_scale} must be > 0 (m)"
+            )
+
+    def __call__(self, a: Any, last: Any, error: Any, terminated: Any) -> Any:
+        """The reward of actions ``a`` (clipped) after ``last``, |x − x_ref| = ``error``, m."""
+        reward = self.tracking * (1.0 - np.minimum(error / self.scale, 1.0))
+        if self.precise:
+            reward = reward + self.precise * np.exp(-error / self.precise_scale)
+        reward = reward + self.tilt * (1.0 - a * a) + self.smooth * (1.0 - (0.5 * (a - last)) ** 2)
+        return reward - self.terminal * np.asarray(terminated, dtype=float)
+
+
+def training_reward_vec_env(venv: Any, **weights: float) -> Any:
+    """:class:`TrainingRewardWrapper`'s reward for a whole batch: an SB3 ``VecEnvWrapper`` over
+    a :class:`ballbeam_env.vector.sb3.BallBeamSB3VecEnv` (it reads the batched info)."""
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    from ballbeam_env.vector.sb3 import base_vec_env
+
+    class TrainingRewardVecEnv(VecEnvWrapper):
+        def __init__(self) -> None:
+            super().__init__(venv)
+            self.rule = TrainingReward(**weights)
+            self.base = base_vec_env(venv)
+            self._a = np.zeros(venv.num_envs)
+            self._last = np.zeros(venv.num_envs)
+
+        def reset(self) -> np.ndarray:
+            self._last[:] = 0.0
+            return self.venv.reset()
+
+        def step_async(self, actions: np.ndarray) -> None:
+            self._a = np.clip(np.asarray(actions, dtype=np.float64).reshape(-1), -1.0, 1.0)
+            self.venv.step_async(actions)
+
+        def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
+            obs, _, dones, infos = self.venv.step_wait()
+            # The step's own x, x_ref (an ended bench's info is its reset's, with final_info).
+            steps = [
+                info["final_info"] if done else info
+                for info, done in zip(self.base.vector.bench_infos, dones.tolist(), strict=True)
+            ]
+            x = np.array([info["x"] for info in steps])
+            x_ref = np.array([info["x_ref"] for info in steps])
+            reward = self.rule(self._a, self._last, np.abs(x - x_ref), self.base.terminated)
+            self._last = np.where(dones, 0.0, self._a)
+            return obs, reward.astype(np.float32), dones, infos
+
+    return TrainingRewardVecEnv()
+
+
+def residual_history_vec_env(venv: Any, layout: ObsLayout) -> Any:
+    """:class:`HistoryWrapper`'s residual frame stack for a whole batch (an SB3 ``VecEnv``
+    over a :class:`ballbeam_env.vector.sb3.BallBeamSB3VecEnv`): each bench's base controller
+    (rebuilt for each episode's plant) acts on the bench's own observation and info; the
+    frames, the applied actions and the terminal observations are :class:`HistoryWrapper`'s."""
+    from ballbeam_env.vector.sb3 import HistoryVecEnv
+
+    class ResidualHistoryVecEnv(HistoryVecEnv):
+        def __init__(self) -> None:
+            super().__init__(venv, layout.n_stack, extra=1)
+            self.layout = layout
+            self._bases: list[Any] = [None] * venv.num_envs
+            self._base_actions = np.zeros(venv.num_envs)
+
+        def _applied(self, actions: np.ndarray) -> np.ndarray:
+            base, apply = self._base_actions.tolist(), self.layout.apply
+            return np.array([apply(b, a) for b, a in zip(base, actions.tolist(), strict=True)])
+
+        def _restart(self, benches: Any) -> None:
+            for i in benches:
+                self._bases[i] = self.layout.make_base(self.vector.envs[i])
+
+        def _extra(self, benches: Any, obs: np.ndarray, infos: Any) -> np.ndarray:
+            out = np.empty(len(benches))
+            for row, (i, info) in enumerate(zip(benches, infos, strict=True)):
+                action = self._bases[i].act(obs[row], info)
+                out[row] = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
+            self._base_actions[list(benches)] = out
+            return out
+
+    return ResidualHistoryVecEnv()
