@@ -1,4 +1,4 @@
-"""The ``ballbeam`` command: ``bench``, ``train`` and ``perf``.
+"""The ``ballbeam`` command: ``bench``, ``train``, ``perf``, ``export-c``, ``serial``, ``fit``.
 
 ``ballbeam bench ...`` runs the benchmark (:mod:`ballbeam_apps.benchmark`); ``ballbeam train
 ...`` and ``ballbeam perf ...`` hand every remaining argument to ``ballbeam_apps.training.main``
@@ -19,6 +19,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "train": ("ballbeam_apps.training", "train a policy (PPO; options: `ballbeam train --help`)"),
     "perf": ("ballbeam_apps.perf", "measure the simulator's speed (`ballbeam perf --help`)"),
     "export-c": ("ballbeam_apps.export_c", "a controller as C for the bench's Arduino Uno"),
+    "serial": ("ballbeam_apps.serial_twin", "the bench's Arduino on a pty (`ballbeam serial -h`)"),
+    "fit": ("ballbeam_apps.fitting", "fit a bench file to a firmware log (`ballbeam fit -h`)"),
 }
 """Subcommand -> (module whose ``main(argv)`` runs it, one-line description)."""
 

@@ -12,6 +12,7 @@ fitted to it (the Quanser BB01 of Nascimento (2021): :class:`~ballbeam_env.srv02
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from typing import Any
 
@@ -20,6 +21,7 @@ import numpy as np
 from gymnasium import spaces, utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
+from ballbeam_env.bench_file import BenchFile, resolve_bench
 from ballbeam_env.callbacks import check_installed
 from ballbeam_env.checks import choice, flag, mapping, positive_int, real, real_array
 from ballbeam_env.env_frame import CompiledFrame
@@ -217,6 +219,7 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
     | `reward_weights`    | `None`           | a `RewardWeights`                               |
     | `randomization`     | `None`           | a `Randomization` (ranges for `randomize=True`) |
     | `preset`            | `"ufpa"`         | `"ufpa"` or `"quanser"` (`params.PRESETS`)      |
+    | `bench`             | `None`           | a bench file (`ballbeam fit`), over the params  |
 
     References default to the UFPA bench's amplitudes scaled to the preset's sensed travel
     (BB01: × 0.18/0.225 = 0.8, e.g. ``random_steps`` within ±0.14 m, ``sine`` 0.16 m).
@@ -254,6 +257,7 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
         reward_weights: RewardWeights | None = None,
         randomization: Randomization | None = None,
         preset: str = "ufpa",
+        bench: str | os.PathLike[str] | BenchFile | None = None,
     ) -> None:
         utils.EzPickle.__init__(
             self,
@@ -273,6 +277,10 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
             reward_weights,
             randomization,
             preset,
+            bench,
+        )
+        servo_params, sensor_params, rolling = resolve_bench(
+            bench, servo_params, sensor_params, bench_params(preset).rolling_resistance, preset
         )
         bench = bench_params(preset)
         # The bench's own servo and sensor are the defaults, "ideal" beside each.
@@ -327,7 +335,7 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
         self.sensors = sensor_cls(sensor_params, seed=0, bench=bench)
         self.nominal_ball_mass = float(self.physics.model.body("ball").mass[0])
         self.nominal_ball_inertia = self.physics.model.body("ball").inertia.copy()
-        self.rolling_resistance = bench.rolling_resistance
+        self.rolling_resistance = rolling
         # The action's full scale: ±20° on the UFPA bench, the SRV02's ±56° on the BB01.
         self.command_limit = bench.command_limit
         self._ball_body = self.physics.model.body("ball").id

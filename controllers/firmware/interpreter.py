@@ -1,6 +1,12 @@
 """The firmware's serial command interpreter (Côrte Real (2021), Appendix A, lines 320–588).
 
-Deviations, all deliberate: the port raises :class:`ValueError` where the firmware prints
+Two entries: :meth:`SerialInterpreter.receive` takes the bytes of the serial port and returns
+the firmware's printed reply, byte for byte (CR-only command end, 125-byte buffer, silence on an
+unknown command, ``"<line> - Comando inválido!"`` while the report or control is off); the one
+deviation there is ``n``/``d`` of 0 < v < 1, which the firmware stores as 0 and then divides by
+zero or reads ``u[-1]`` with, and which this port answers as an invalid command.
+:meth:`SerialInterpreter.command` is the Python API over one line. Its deviations, all
+deliberate: it raises :class:`ValueError` where the firmware prints
 "Comando inválido!" (and also for an unknown command, which the firmware silently ignores —
 no ``case`` matches at line 352 — and for a line over 125 characters, which the firmware
 executes truncated *and* flags); :meth:`SerialInterpreter.command` takes one line without the
@@ -30,7 +36,19 @@ from controllers.firmware.params import COMMAND_RANGES, TUNABLES, FirmwareParams
 from controllers.firmware.predictor import PDPredictor
 from controllers.firmware.reference import ReferenceGenerator
 
-__all__ = ["SerialInterpreter"]
+__all__ = ["InvalidCommand", "SerialInterpreter", "UnknownCommand"]
+
+CRLF = "\r\n"  # Serial.println's line end
+INVALID_REPLY = " - Comando inválido!"  # line 583, after the echoed command buffer
+
+
+class InvalidCommand(ValueError):
+    """A line the firmware answers with "<line> - Comando inválido!" (lines 580–584)."""
+
+
+class UnknownCommand(ValueError):
+    """A line whose command matches none of the 17 (line 352): the firmware says nothing."""
+
 
 _HELP = """
 Descrição dos comandos
@@ -72,6 +90,8 @@ class SerialInterpreter:
     core: PDPredictor
     report: bool
     control: bool
+    _command_buffer: bytearray
+    _command_error: bool
 
     def command(self, line: str) -> str:
         """Run one interpreter command line, e.g. ``"Kp 0.5"``, between two cycles.
@@ -88,20 +108,76 @@ class SerialInterpreter:
 
         Raises
         ------
-        ValueError
+        InvalidCommand
             Where the firmware would answer "Comando inválido!" (a value out of range, or a
-            line over 125 characters), and for an unknown command (which the firmware ignores
-            silently); the message names the tunable and its allowed range. Nothing changes.
+            line over 125 characters); the message names the tunable and its allowed range.
+        UnknownCommand
+            For an unknown command (which the firmware ignores silently). Both are
+            :class:`ValueError`; nothing changes. :meth:`receive` is the firmware's own
+            byte-level behaviour (replies, silence, the error marker).
         """
         if line.endswith("\r\n"):
             line = line[:-2]
         elif line.endswith(("\r", "\n")):
             line = line[:-1]
         if len(line) > COMMAND_BUFFER_SIZE:
-            raise ValueError(
+            raise InvalidCommand(
                 f"command line of {len(line)} characters; the firmware's buffer holds "
                 f"{COMMAND_BUFFER_SIZE} (line 324) and answers 'Comando inválido!'"
             )
+        return self._execute(line)
+
+    def reset_serial(self) -> None:
+        """Empty the command buffer and clear the error marker (power-on, lines 587–588)."""
+        self._command_buffer = bytearray()
+        self._command_error = False
+
+    def receive(self, data: bytes) -> bytes:
+        """Bytes from the serial port, as the firmware reads them (lines 323–588); its reply.
+
+        The byte-level interpreter, quirks kept: a command ends at ``\\r`` only; any other
+        byte, ``\\n`` included (line 326's condition is true for it), joins the buffer, so
+        a CR LF line end puts its ``\\n`` at the head of the *next* command, which then
+        matches nothing and gets no reply. Past 125 bytes (line 324) bytes are dropped and
+        the error marker is set: the truncated command still runs, then is flagged. An
+        unknown command gets no reply. With the report off or control off (line 580) an
+        invalid one is echoed with ``" - Comando inválido!"``; with both on, nothing.
+        Bytes after the last ``\\r`` stay in the buffer for the next call.
+
+        Returns
+        -------
+        bytes
+            What the firmware prints, UTF-8 (the listing's ``F()`` strings), CR LF line ends.
+        """
+        buffer = self._command_buffer
+        out = bytearray()
+        for byte in data:
+            if byte != 0x0D:  # line 326
+                if len(buffer) < COMMAND_BUFFER_SIZE:  # line 327
+                    buffer.append(byte)
+                else:
+                    self._command_error = True  # line 330
+                continue
+            # Latin-1 keeps one character per byte: the echo returns the bytes received.
+            line = buffer.decode("latin-1")
+            error = self._command_error
+            reply = ""
+            try:
+                reply = self._execute(line)
+            except UnknownCommand:
+                pass  # line 352: no case matches
+            except InvalidCommand:
+                error = True
+            if reply:  # println: CR LF (help's and status's last blank line: 379, 409)
+                out += (reply.replace("\n", CRLF) + CRLF).encode("utf-8")
+            if (not self.report or not self.control) and error:  # lines 580–585
+                out += bytes(buffer) + (INVALID_REPLY + CRLF).encode("utf-8")
+            self._command_error = False  # line 586
+            buffer.clear()  # line 587
+        return bytes(out)
+
+    def _execute(self, line: str) -> str:
+        """Lines 339–579 on one command buffer (no terminator stripped)."""
         space = line.find(" ")  # line 339
         name, parameter = (line, "") if space == -1 else (line[:space], line[space + 1 :])
         value = to_float(parameter)  # line 351
@@ -115,7 +191,7 @@ class SerialInterpreter:
             self.report = not self.report
             return ""
         if name not in TUNABLES:
-            raise ValueError(
+            raise UnknownCommand(
                 f"unknown command {name!r} in {line!r} (the firmware ignores it: no case "
                 f"matches, line 352); commands: help, status, report, {', '.join(TUNABLES)}"
             )
@@ -127,7 +203,7 @@ class SerialInterpreter:
         v = float(value)
         allowed = COMMAND_RANGES.get(name, tunable)
         if not allowed.contains(v):
-            raise ValueError(
+            raise InvalidCommand(
                 f"{line!r}: {name} = {v:g} is out of range; allowed: {allowed.range_text()} "
                 f"({tunable.source}); the firmware answers '{line} - Comando inválido!'"
             )
@@ -135,7 +211,7 @@ class SerialInterpreter:
         if name in ("n", "d", "wave", "offset"):
             new = int(v)  # byte/int assignment or (unsigned int) cast: truncation
             if new == 0 and name in ("n", "d"):
-                raise ValueError(
+                raise InvalidCommand(
                     f"{line!r}: {name} = {v:g} truncates to 0; the firmware accepts it and then "
                     + ("divides by n = 0 (line 254)" if name == "n" else "reads u[-1] (line 259)")
                     + f"; allowed here: an integer part ≥ 1, {tunable.range_text()}"

@@ -146,6 +146,7 @@ class FirmwareLoop(SerialInterpreter):
         self.control = False  # line 76
         self.report = False  # line 108
         self.range_mm = [ZERO, ZERO]  # line 45
+        self.reset_serial()  # lines 112–113: commandError = false, commandBuffer empty
 
     @property
     def params(self) -> FirmwareParams:

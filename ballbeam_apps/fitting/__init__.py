@@ -1,0 +1,1 @@
+"""``ballbeam fit``: a bench file fitted to a firmware log (in progress)."""
