@@ -39,7 +39,16 @@ from ballbeam_env.checks import real
 from ballbeam_env.sensors import SensorParams
 from ballbeam_env.servo import ServoParams
 
-__all__ = ["BenchFile", "FORMAT", "FittedValue", "dumps", "load_bench", "resolve_bench"]
+__all__ = [
+    "BenchFile",
+    "FORMAT",
+    "FittedValue",
+    "dumps",
+    "from_document",
+    "load_bench",
+    "resolve_bench",
+    "to_document",
+]
 
 FORMAT = "ballbeam-bench/1"
 _GROUPS: dict[str, type] = {"servo": ServoParams, "sensors": SensorParams}
@@ -111,7 +120,13 @@ def _check_name(name: str) -> None:
     if group == "plant":
         allowed = _PLANT_FIELDS
     elif group in _GROUPS:
-        allowed = tuple(f.name for f in dataclasses.fields(_GROUPS[group]))
+        nominal = _GROUPS[group]()
+        # Numbers only: the switches (frame_hold, crosstalk, ...) are not a bench's numbers.
+        allowed = tuple(
+            f.name
+            for f in dataclasses.fields(nominal)
+            if not isinstance(getattr(nominal, f.name), bool)
+        )
     else:
         raise ValueError(
             f"bench file parameter {name!r}: unknown group {group!r}; allowed: "
@@ -159,21 +174,31 @@ def load_bench(path: str | os.PathLike[str]) -> BenchFile:
             data = tomllib.loads(raw.decode("utf-8"))
         else:
             raise ValueError(f"bench file {path!r}: suffix {suffix!r}; allowed: .json, .toml")
-        if not isinstance(data, dict):
-            raise ValueError("the top level must be a table")
-        if data.get("format", FORMAT) != FORMAT:
-            raise ValueError(f"format={data.get('format')!r}; allowed: {FORMAT!r}")
-        params = data.get("parameters", {})
-        if not isinstance(params, dict):
-            raise ValueError("'parameters' must be a table")
-        meta = {k: v for k, v in data.items() if k not in ("format", "preset", "parameters")}
-        return BenchFile(
-            {name: _entry(name, v) for name, v in params.items()},
-            preset=str(data.get("preset", "ufpa")),
-            meta=meta,
-        )
+        return from_document(data)
     except (ValueError, TypeError, UnicodeDecodeError) as exc:  # JSON/TOML errors are ValueErrors
         raise ValueError(f"bench file {path!r}: {exc}") from exc
+
+
+def from_document(data: object) -> BenchFile:
+    """A :class:`BenchFile` from a parsed file (the JSON/TOML top-level table)."""
+    if not isinstance(data, dict):
+        raise ValueError("the top level must be a table")
+    if data.get("format", FORMAT) != FORMAT:
+        raise ValueError(f"format={data.get('format')!r}; allowed: {FORMAT!r}")
+    params = data.get("parameters", {})
+    if not isinstance(params, dict):
+        raise ValueError("'parameters' must be a table")
+    meta = {k: v for k, v in data.items() if k not in ("format", "preset", "parameters")}
+    return BenchFile(
+        {name: _entry(name, v) for name, v in params.items()},
+        preset=str(data.get("preset", "ufpa")),
+        meta=meta,
+    )
+
+
+def to_document(bench: BenchFile) -> dict[str, Any]:
+    """The file's top-level table (JSON-able): :func:`from_document` reads it back."""
+    return json.loads(dumps(bench, "json"))
 
 
 def dumps(bench: BenchFile, fmt: str = "json") -> str:

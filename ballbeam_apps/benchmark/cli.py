@@ -170,6 +170,9 @@ def build_parser(prog: str = "ballbeam bench") -> argparse.ArgumentParser:
         help="no progress bars or start line",
     )
     parser.add_argument(
+        "--bench", metavar="PATH", help="a bench file (`ballbeam fit`) instead of the nominal bench"
+    )
+    parser.add_argument(
         "--list", action="store_true", help="list the controllers and scenarios and exit"
     )
     return parser
@@ -189,6 +192,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         if "nominal" in flaw_variants():
             print("flaw variants: " + ", ".join(flaw_variants()))
         return 0
+    bench = None
+    if args.bench is not None:
+        from ballbeam_env.bench_file import load_bench, to_document
+
+        try:
+            bench = to_document(load_bench(args.bench))
+        except (OSError, ValueError) as exc:
+            print(f"ballbeam bench: error: --bench: {exc}", file=sys.stderr)
+            return 2
     config = BenchmarkConfig(
         controllers=tuple(args.controllers),
         scenarios=tuple(args.scenarios),
@@ -205,6 +217,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         video_strip=args.video_strip,
         progress=args.progress,
         force=args.force,
+        bench=bench,
     )
     worker_init()  # the in-process (--jobs 1) runs are timed single-threaded too
     # (and SIGTERM becomes an interrupt here too)

@@ -49,6 +49,9 @@ class BenchmarkConfig:
     """A strip chart of x(t) and x_ref(t) so far under each video panel."""
     progress: bool = True
     force: bool = False
+    bench: dict | None = None
+    """A bench file's table (:func:`ballbeam_env.bench_file.to_document`) under every scenario
+    (None: the nominal bench)."""
 
     def episodes_for(self, scenario: str) -> int:
         """Number of seeds for ``scenario``."""

@@ -112,6 +112,10 @@ def make_env(env_config: dict[str, Any]) -> Any:
     servo_changes = config.pop("servo_changes", None) or {}
     sensor_changes = config.pop("sensor_changes", None) or {}
     kwargs: dict[str, Any] = dict(config)
+    if kwargs.get("bench") is not None:
+        from ballbeam_env.bench_file import from_document
+
+        kwargs["bench"] = from_document(kwargs["bench"])
     if servo_changes:
         base = ServoParams.ideal() if kwargs.get("servo") == "ideal" else ServoParams()
         kwargs["servo_params"] = base.replace(**servo_changes)
@@ -249,6 +253,8 @@ def plan_episodes(
                 }
                 env_config.update(controller_env_overrides(spec))
                 env_config.update(json.loads(json.dumps(changes)))
+                if config.bench is not None:  # the file's content keys the cache, not its path
+                    env_config["bench"] = config.bench
                 if is_policy_path(spec):
                     path = Path(spec).resolve()
                     identity = canonical({"policy": str(path), "sha256": file_hash(path)})
