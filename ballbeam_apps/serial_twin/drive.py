@@ -62,6 +62,8 @@ class FirmwareDrive:
         self.record = record
         self.lines: list[str] = []
         self.last: FirmwareReport | None = None
+        self._held_x: float | None = None
+        self.holding = True
 
     def reset(self) -> None:
         """Power-on: the firmware restarts (commands are lost), flashed for the bench's units."""
@@ -69,6 +71,27 @@ class FirmwareDrive:
         self.loop.reset()
         self.lines = []
         self.last = None
+        self.start_holding()
+
+    def start_holding(self) -> None:
+        """A person holds the ball where it is until the firmware engages (its 50 valid
+        cycles, lines 214–231), as at the bench: the level servo's backlash and droop on the
+        ball's side would otherwise roll it away first."""
+        self.holding = True
+        self._held_x = None
+
+    def hold_ball(self, k: int = 0, plant: Any = None, info: Any = None) -> None:
+        """Before a cycle: keep the ball at rest where it was taken (a ``before_act`` hook of
+        :func:`~ballbeam_env.rollout.run_episode`)."""
+        if not self.holding:
+            return
+        if self.loop.control:  # engaged last cycle: let go
+            self.holding = False
+            return
+        physics = self._plant.physics
+        if self._held_x is None:
+            self._held_x = float(physics.ball_position())
+        physics.place_ball(self._held_x)
 
     def cycle(self, obs: np.ndarray) -> tuple[float, str | None]:
         """One 20 ms cycle on the windows ``obs``: (action, the report line or None)."""

@@ -5,8 +5,9 @@ its report line (lines 148–318), the env simulates the frame with the new puls
 interpreter reads what the client sent (lines 320–588) and its reply is written. Real time
 paces the cycles on the wall clock (no catch-up burst after a stall); ``max`` runs them as fast
 as they go. When the ball leaves the beam or the sensed travel the env is reset — the ball is
-put back at rest, as a person at the bench would — while the firmware keeps running (it then
-waits its 50 valid cycles before it engages again), and a line on standard error says so.
+put back at rest, as a person at the bench would, and held there while the firmware, which
+keeps running, waits its 50 valid cycles before it engages again; a line on standard error
+says so. The ball is held the same way at power-on.
 """
 
 from __future__ import annotations
@@ -59,6 +60,7 @@ class SerialTwin:
     def step(self, received: bytes) -> bytes:
         """One cycle; ``received`` is what the client sent since the last one. Returns the
         bytes the firmware prints this cycle (report line, then the interpreter's reply)."""
+        self.drive.hold_ball()
         action, line = self.drive.cycle(self._obs)
         out = b"" if line is None else (line + "\r\n").encode("ascii")
         self._obs, _, terminated, truncated, info = self.env.step([action])
@@ -69,6 +71,7 @@ class SerialTwin:
 
     def _put_ball_back(self, why: object) -> None:
         self._obs, info = self.env.reset()
+        self.drive.start_holding()
         self.balls_put_back += 1
         print(
             f"ballbeam serial: t = {self.cycles * CYCLE_S:.2f} s: {why}; the ball is put back "
