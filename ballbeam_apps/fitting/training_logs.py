@@ -14,11 +14,18 @@ from ballbeam_apps.fitting.simulate import (
     draw_vector,
     simulate_log,
 )
+from controllers.firmware import FirmwareParams
 
 __all__ = ["load_training_logs", "make_training_logs"]
 
 
-def make_training_logs(folder: Path, n: int, seed: int, seconds: float = 60.0) -> None:
+def make_training_logs(
+    folder: Path,
+    n: int,
+    seed: int,
+    seconds: float = 60.0,
+    firmware: FirmwareParams | None = None,
+) -> None:
     """Simulate ``n`` logs into ``folder`` (``draw_<i>.txt`` + ``draws.json``); resumable.
 
     Draw ``i`` uses the bench ``draw_vector(default_rng([seed, i]))`` and reset seed
@@ -33,7 +40,7 @@ def make_training_logs(folder: Path, n: int, seed: int, seconds: float = 60.0) -
         if key in index and (folder / f"{key}.txt").exists():
             continue
         values = draw_vector(np.random.default_rng([seed, i]))
-        lines = simulate_log(bench_from_vector(values), seed * 100003 + i, seconds)
+        lines = simulate_log(bench_from_vector(values), seed * 100003 + i, seconds, firmware)
         with atomic_write(folder / f"{key}.txt", newline="") as fh:
             fh.write("".join(line + "\r\n" for line in lines))
         index[key] = dict(zip(names, map(float, values), strict=True))
