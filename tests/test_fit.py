@@ -74,12 +74,17 @@ def test_hidden_benches_within_stated_uncertainty(draws: list) -> None:
     model = default_model()
     within = np.array([d.within for d in draws])
     for j, p in enumerate(FIT_PARAMETERS):
-        assert within[:, j].mean() >= 0.9, (p.name, within[:, j])
         width = model.half_width[j]
         if model.identifiable()[j]:
+            # Their errors lie far inside the stated width (docs/fitting.md): 9 of 10 is firm.
+            assert within[:, j].mean() >= 0.9, (p.name, within[:, j])
             assert width <= 0.25 * p.span, p.name
-        else:  # honest: a parameter the log does not pin down is stated as such
+        else:
+            # Honest: a parameter the log does not pin down is stated as such, its width a
+            # 95 % conformal band; 10 draws test it loosely (at 95 %, 6 of 10 or fewer has
+            # a chance of 1e-3); the 40-draw study measures its coverage.
             assert width > 0.25 * p.span, p.name
+            assert within[:, j].mean() >= 0.7, (p.name, within[:, j])
     names = [p.name for p, ok in zip(FIT_PARAMETERS, model.identifiable(), strict=True) if ok]
     assert set(names) >= {
         "servo.backlash_deg",

@@ -9,7 +9,13 @@ from pathlib import Path
 import numpy as np
 
 from ballbeam_apps.fitting.features import features
-from ballbeam_apps.fitting.log import CYCLE_S, ParsedLog, firmware_params, parse_log
+from ballbeam_apps.fitting.log import (
+    CYCLE_S,
+    ParsedLog,
+    default_settings,
+    firmware_params,
+    parse_log,
+)
 from ballbeam_apps.fitting.model import FitModel, default_model, train_model
 from ballbeam_apps.fitting.simulate import FIT_PARAMETERS, bench_from_vector
 from ballbeam_apps.fitting.training_logs import load_training_logs, make_training_logs
@@ -39,9 +45,7 @@ def log_settings(log: ParsedLog) -> dict[str, float]:
 
 def _changed_settings(log: ParsedLog, model: FitModel) -> dict[str, float]:
     """The longest segment's settings that differ from the model's training settings."""
-    from ballbeam_apps.fitting.log import _defaults
-
-    trained = {**_defaults(), **model.firmware}
+    trained = {**default_settings(), **model.firmware}
     return {k: v for k, v in log_settings(log).items() if trained.get(k) != v}
 
 

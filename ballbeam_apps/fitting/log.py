@@ -28,7 +28,7 @@ import numpy as np
 
 from controllers.firmware import TUNABLES, FirmwareParams
 
-__all__ = ["COLUMNS", "ParsedLog", "Segment", "firmware_params", "parse_log"]
+__all__ = ["COLUMNS", "ParsedLog", "Segment", "default_settings", "firmware_params", "parse_log"]
 
 COLUMNS = ("xr", "xt", "y", "x", "xp", "theta")
 """The report's variable columns (the constants 225 and −225 dropped), mm and °."""
@@ -91,7 +91,8 @@ class ParsedLog:
         return sum(s.cycles - s.lost for s in self.segments)
 
 
-def _defaults() -> dict[str, float]:
+def default_settings() -> dict[str, float]:
+    """The firmware's tunables at power-on, as the status prints them (``ke`` in %)."""
     p = FirmwareParams()
     out = {name: float(getattr(p, t.field)) for name, t in TUNABLES.items()}
     out["ke"] = out["ke"] * 100.0  # the status prints percent (line 390)
@@ -151,7 +152,7 @@ def parse_log(text: str) -> ParsedLog:
         0,
     )
     notes: list[str] = []
-    settings = _defaults()
+    settings = default_settings()
     settings_seen = False
     segments: list[Segment] = []
     rows: list[list[float]] = []
