@@ -58,6 +58,16 @@ def test_no_report_lines_is_an_error_not_a_crash(text: str) -> None:
         fit_log(text, "empty.txt")
 
 
+def test_status_block_settings_are_compared_with_the_model(lines: list[str]) -> None:
+    from controllers.firmware import FirmwareLoop
+
+    status = FirmwareLoop().receive(b"status\r").decode()
+    same = fit_log(status + "\r\n".join(lines), "defaults.txt")
+    assert not any("differ" in n for n in same.notes) and same.log.settings_seen
+    tuned = fit_log(status.replace("Kp.....: 0.45", "Kp.....: 0.60") + "\n".join(lines), "k.txt")
+    assert any("{'Kp': 0.6}" in n and "--train" in n for n in tuned.notes)
+
+
 def test_fit_on_a_damaged_log_still_runs(lines: list[str]) -> None:
     text = "\n".join(lines[:700] + ["report", "garbage"] + lines[700:])
     result = fit_log(text, "damaged.txt")

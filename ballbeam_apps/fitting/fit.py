@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,7 +47,11 @@ def log_settings(log: ParsedLog) -> dict[str, float]:
 def _changed_settings(log: ParsedLog, model: FitModel) -> dict[str, float]:
     """The longest segment's settings that differ from the model's training settings."""
     trained = {**default_settings(), **model.firmware}
-    return {k: v for k, v in log_settings(log).items() if trained.get(k) != v}
+    return {
+        k: v
+        for k, v in log_settings(log).items()
+        if k not in trained or not math.isclose(trained[k], v, abs_tol=1e-6)
+    }
 
 
 def train_for(settings: dict[str, float], n: int, seed: int = 1) -> FitModel:
@@ -91,7 +96,10 @@ def fit_log(
         )
     values, widths, predict_notes = model.predict(features(log))
     notes += predict_notes
-    identifiable = model.identifiable()
+    identifiable = [  # a period this log could not measure is stated prior-wide
+        ok and w <= 0.25 * p.span
+        for ok, w, p in zip(model.identifiable(), widths, FIT_PARAMETERS, strict=True)
+    ]
     extra = []
     for i, prior in enumerate(FIT_PARAMETERS):
         entry = {
