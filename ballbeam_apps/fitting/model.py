@@ -106,6 +106,7 @@ def train_model(
     scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
     mean = np.where(np.isfinite(mean), mean, 0.0)
     z = _standardise(x, mean, scale)
+    folds = max(2, min(folds, n))
     fold = np.arange(n) % folds
     coef, widths, summaries = [], [], []
     for i, prior in enumerate(FIT_PARAMETERS):
