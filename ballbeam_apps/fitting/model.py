@@ -4,7 +4,8 @@ Simulation-based: benches are drawn from the prior (:data:`~.simulate.FIT_PARAME
 60 s square-wave log simulated on each (:func:`~.simulate.simulate_log`), and each parameter
 regressed on the logs' statistics (:func:`~.features.features`). The sensors' periods are
 measured directly (their statistic *is* the estimate); every other parameter is a ridge
-regression on the standardised statistics. Each parameter's stated uncertainty is a
+regression on the standardised statistics (and their squares, where cross-validation
+prefers them). Each parameter's stated uncertainty is a
 split-conformal half-width: the 95 % quantile of its cross-validated absolute error over the
 training draws, so that under the prior it covers the true value on 95 % of benches. A
 parameter whose half-width exceeds a quarter of its prior range is marked not identifiable.
@@ -24,7 +25,7 @@ from ballbeam_apps.fitting.simulate import FIT_PARAMETERS
 __all__ = ["FitModel", "default_model", "train_model"]
 
 COVERAGE = 0.95
-_LAMBDAS = (0.3, 1.0, 3.0, 10.0, 30.0, 100.0)
+_LAMBDAS = (0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0)
 _DIRECT = {"sensors.period_left_s": "period_s_left", "sensors.period_right_s": "period_s_right"}
 
 
@@ -37,7 +38,9 @@ class FitModel:
     mean: list[float]
     scale: list[float]
     coef: list[list[float]]
-    """Per parameter: intercept then one weight per feature (empty for a direct one)."""
+    """Per parameter: intercept then one weight per design column (empty for a direct one)."""
+    quadratic: list[bool]
+    """Per parameter: the design holds the squares of the statistics too."""
     half_width: list[float]
     """Per parameter: the stated uncertainty (same unit)."""
     cv_abs_error: list[dict[str, float]]
@@ -63,7 +66,8 @@ class FitModel:
                 values.append(float(v))
             else:
                 w = np.array(self.coef[i])
-                values.append(float(np.clip(w[0] + z @ w[1:], prior.low, prior.high)))
+                d = _design(z[None, :], self.quadratic[i])[0]
+                values.append(float(np.clip(w[0] + d @ w[1:], prior.low, prior.high)))
             widths.append(self.half_width[i])
         return np.array(values), np.array(widths), notes
 
@@ -82,6 +86,10 @@ class FitModel:
 def _standardise(x: np.ndarray, mean: np.ndarray, scale: np.ndarray) -> np.ndarray:
     z = (x - mean) / scale
     return np.where(np.isfinite(z), z, 0.0)  # a missing statistic: the training mean
+
+
+def _design(z: np.ndarray, quadratic: bool) -> np.ndarray:
+    return np.c_[z, z**2] if quadratic else z
 
 
 def _ridge(z: np.ndarray, y: np.ndarray, lam: float) -> np.ndarray:
@@ -108,26 +116,30 @@ def train_model(
     z = _standardise(x, mean, scale)
     folds = max(2, min(folds, n))
     fold = np.arange(n) % folds
-    coef, widths, summaries = [], [], []
+    coef, widths, summaries, quad = [], [], [], []
     for i, prior in enumerate(FIT_PARAMETERS):
         y = theta[:, i]
         if prior.name in _DIRECT:
             est = x[:, FEATURE_NAMES.index(_DIRECT[prior.name])]
             err = np.abs(est - y)[np.isfinite(est)]
             coef.append([])
+            quad.append(False)
         else:
             best = None
-            for lam in _LAMBDAS:
-                cv = np.empty(n)
-                for k in range(folds):
-                    w = _ridge(z[fold != k], y[fold != k], lam)
-                    cv[fold == k] = np.clip(w[0] + z[fold == k] @ w[1:], prior.low, prior.high)
-                e = np.abs(cv - y)
-                if best is None or np.quantile(e, COVERAGE) < np.quantile(best[1], COVERAGE):
-                    best = (lam, e)
+            for quadratic in (False, True):
+                d = _design(z, quadratic)
+                for lam in _LAMBDAS:
+                    cv = np.empty(n)
+                    for k in range(folds):
+                        w = _ridge(d[fold != k], y[fold != k], lam)
+                        cv[fold == k] = np.clip(w[0] + d[fold == k] @ w[1:], prior.low, prior.high)
+                    e = np.abs(cv - y)
+                    if best is None or np.quantile(e, COVERAGE) < np.quantile(best[2], COVERAGE):
+                        best = (quadratic, lam, e)
             assert best is not None
-            err = best[1]
-            coef.append(_ridge(z, y, best[0]).tolist())
+            err = best[2]
+            coef.append(_ridge(_design(z, best[0]), y, best[1]).tolist())
+            quad.append(best[0])
         level = min(1.0, COVERAGE * (1 + 1 / max(len(err), 1)))
         widths.append(float(np.quantile(err, level)) if len(err) else 0.5 * prior.span)
         summaries.append(
@@ -139,6 +151,7 @@ def train_model(
         mean=mean.tolist(),
         scale=scale.tolist(),
         coef=coef,
+        quadratic=quad,
         half_width=widths,
         cv_abs_error=summaries,
         n_train=n,
