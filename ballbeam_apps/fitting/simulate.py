@@ -6,7 +6,7 @@ and rolling resistance's ranges are :class:`~ballbeam_env.randomization.Randomiz
 sensor periods :class:`~ballbeam_env.sensors.SensorParams`' datasheet spread; the two that
 domain randomisation does not draw (the sensors' noise, the beam's level) have ranges chosen
 here, each with its reason. :func:`simulate_log` runs the faithful firmware loop
-(:class:`~ballbeam_apps.serial_twin.FirmwareDrive`) on a bench and returns its report lines.
+(:class:`~ballbeam_apps.firmware_drive.FirmwareDrive`) on a bench and returns its report lines.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ballbeam_apps.serial_twin.drive import FirmwareDrive, make_twin_env
+from ballbeam_apps.firmware_drive import FirmwareDrive, make_twin_env
 from ballbeam_env.bench_file import BenchFile, FittedValue
 from ballbeam_env.randomization import Randomization
 from ballbeam_env.rollout import run_episode

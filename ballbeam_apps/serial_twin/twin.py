@@ -16,7 +16,7 @@ import sys
 import time
 from typing import Any, TextIO
 
-from ballbeam_apps.serial_twin.drive import FirmwareDrive, make_twin_env
+from ballbeam_apps.firmware_drive import FirmwareDrive, make_twin_env
 from ballbeam_apps.serial_twin.pty_port import PtyPort
 
 __all__ = ["SerialTwin"]

@@ -4,7 +4,7 @@
 generator, its power-on validity wait, its report lines — on an ``obs_mode="adc"``
 ``BallBeam-v0``, and turns each cycle's ``OCR1A`` into the env's action so that the servo
 receives the pulse the firmware wrote. The serial twin steps it by hand (a device, not an
-episode); the fitter records logs with it through :func:`~ballbeam_env.rollout.run_episode`.
+episode); ``ballbeam fit`` records logs with it through :func:`~ballbeam_env.rollout.run_episode`.
 """
 
 from __future__ import annotations
