@@ -73,6 +73,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     for i, prior in enumerate(FIT_PARAMETERS):
         print(
             f"  {prior.name:30s} {result.values[i]:12.5g} {result.uncertainties[i]:10.3g}  "
-            f"{'yes' if result.identifiable[i] else 'no (prior-wide)'}"
+            f"{'yes' if result.identifiable[i] else 'no'}"
         )
     return 0
