@@ -43,6 +43,29 @@ def test_actions_equal_torchs_within_float32_rounding() -> None:
     np.testing.assert_array_equal(actor(x[:10]), np.ones((10, 1), dtype=np.float32))
 
 
+def test_a_plain_policy_of_the_unos_size_acts_as_torchs(tmp_path: Path) -> None:
+    """A plain policy (no base controller): actor 96-32-32-1 beside a wider critic, freshly
+    initialised, as PPO trains it; the NumPy actor reads the actor's layers only."""
+    pytest.importorskip("stable_baselines3")
+    import torch
+    from stable_baselines3 import PPO
+
+    class Stack(gym.Env):  # only the spaces matter: 16 frames of the 6-value sensor observation
+        observation_space = gym.spaces.Box(-np.inf, np.inf, (96,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    arch = {"net_arch": {"pi": [32, 32], "vf": [128, 128]}, "activation_fn": torch.nn.Tanh}
+    model = PPO("MlpPolicy", Stack(), policy_kwargs=arch, seed=3, device="cpu")
+    model.save(tmp_path / "plain.zip")
+    actor = NumpyActor(tmp_path / "plain.zip")
+    assert actor.input_size == 96
+    assert actor.multiply_adds == 96 * 32 + 32 * 32 + 32  # 4128: the Uno's budget is ~8000
+    x = np.random.default_rng(1).normal(0.0, 3.0, size=(500, 96)).astype(np.float32)
+    with torch.inference_mode():
+        expected = model.policy._predict(torch.as_tensor(x), deterministic=True).numpy()
+    np.testing.assert_allclose(actor(x), np.clip(expected, -1.0, 1.0), rtol=0.0, atol=1e-6)
+
+
 def test_an_episode_scores_as_the_torch_path_does() -> None:
     pytest.importorskip("stable_baselines3")
     runs = {}
