@@ -11,6 +11,7 @@ from pathlib import Path
 
 from ballbeam_apps.benchmark.config import DEFAULT_CONTROLLERS, BenchmarkConfig, BenchmarkError
 from ballbeam_apps.benchmark.episodes import worker_init
+from ballbeam_apps.benchmark.randomized import randomized_text
 from ballbeam_apps.benchmark.report import summary_text
 from ballbeam_apps.benchmark.run import run_benchmark
 from ballbeam_apps.benchmark.scenarios import (
@@ -82,9 +83,27 @@ def build_parser(prog: str = "ballbeam bench") -> argparse.ArgumentParser:
     parser.add_argument(
         "--scenarios",
         type=_csv_list,
-        default=DEFAULT_SCENARIOS,
+        default=None,
         metavar="LIST",
-        help=f"comma-separated scenarios from: {', '.join(SCENARIO_NAMES)} (default: all)",
+        help=f"comma-separated scenarios from: {', '.join(SCENARIO_NAMES)} (default: all; "
+        "robust alone with --randomized)",
+    )
+    parser.add_argument(
+        "--randomized",
+        type=int,
+        default=None,
+        metavar="N",
+        help="the robust scenario on N randomised benches (e.g. 10000), summarised as a loss "
+        "rate with its confidence interval, error quantiles, a histogram and the worst benches",
+    )
+    parser.add_argument(
+        "--ray",
+        nargs="?",
+        const="local",
+        default=None,
+        metavar="ADDRESS",
+        help="run the episodes as Ray tasks on the cluster at ADDRESS (host:port or auto), or on "
+        "a local Ray instance without ADDRESS (needs the extra: pip install 'ballbeam[cluster]')",
     )
     parser.add_argument(
         "--out",
@@ -201,14 +220,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         except (OSError, ValueError) as exc:
             print(f"ballbeam bench: error: --bench: {exc}", file=sys.stderr)
             return 2
+    scenarios = args.scenarios
+    if scenarios is None:
+        scenarios = ("robust",) if args.randomized is not None else DEFAULT_SCENARIOS
+    episodes = dict(args.episodes)
+    if args.randomized is not None:
+        if args.randomized < 1 or "robust" not in scenarios:
+            parser.error(
+                f"--randomized {args.randomized}: N >= 1 benches of the robust scenario "
+                "(which --scenarios must then include)"
+            )
+        episodes["robust"] = args.randomized
     config = BenchmarkConfig(
         controllers=tuple(args.controllers),
-        scenarios=tuple(args.scenarios),
+        scenarios=tuple(scenarios),
         out=args.out,
         video=args.video,
         jobs=args.jobs,
         seeds=args.seeds,
-        episodes=args.episodes,
+        episodes=episodes,
         duration=args.duration,
         tap_velocity=args.tap_velocity,
         video_fps=args.video_fps,
@@ -221,8 +251,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     worker_init()  # the in-process (--jobs 1) runs are timed single-threaded too
     # (and SIGTERM becomes an interrupt here too)
+    executor = None
     try:
-        results = run_benchmark(config, argv)
+        if args.ray is not None:
+            # Only here: the local path never imports Ray.
+            from ballbeam_apps.cluster.executor import RayExecutor
+
+            executor = RayExecutor(None if args.ray == "local" else args.ray)
+        results = run_benchmark(config, argv, executor)
     except BenchmarkError as exc:
         print(f"ballbeam bench: error: {exc}", file=sys.stderr)
         return 2
@@ -232,5 +268,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 130
+    finally:
+        if executor is not None:
+            executor.close()
     print(summary_text(results, Path(config.out)))
+    if results["randomized"]:
+        print(randomized_text(results["randomized"]))
     return 0

@@ -16,11 +16,17 @@ import os
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
-from ballbeam_apps.benchmark.cache import cache_path, load_recording, read_recording
+from ballbeam_apps.benchmark.cache import (
+    cache_path,
+    load_recording,
+    read_recording,
+    recording_problem,
+    save_recording,
+)
 from ballbeam_apps.benchmark.config import BenchmarkConfig, BenchmarkError
 from ballbeam_apps.benchmark.episodes import (
     Episode,
@@ -31,6 +37,11 @@ from ballbeam_apps.benchmark.episodes import (
     worker_init,
 )
 from ballbeam_apps.benchmark.plots import plot_flaws, plot_scenario, plot_spread
+from ballbeam_apps.benchmark.randomized import (
+    plot_error_histogram,
+    randomized_markdown,
+    randomized_summary,
+)
 from ballbeam_apps.benchmark.report import csv_text, json_safe, markdown
 from ballbeam_apps.benchmark.scenarios import SCENARIO_NAMES, SCENARIOS
 from ballbeam_apps.benchmark.scoring import score
@@ -46,12 +57,27 @@ from ballbeam_apps.controller_specs import (
 from ballbeam_apps.files import atomic_write, locked, remove_stale_temps, versions
 from controllers.base import C_LIBRARY_PREFIX
 
-__all__ = ["run_benchmark"]
+__all__ = ["EpisodeExecutor", "run_benchmark"]
 
 OUT_FOLDERS = ("", "plots", "videos", ".cache", ".cache/episodes", ".cache/videos")
 """The folders of ``--out`` the benchmark writes (and cleans of stale temporary files)."""
 VERSIONS_OF = ("ballbeam", "mujoco", "gymnasium", "numpy", "control", "torch")
 """Packages whose versions the JSON manifest records."""
+
+
+class EpisodeExecutor(Protocol):
+    """Runs episodes somewhere other than the local pool (``ballbeam_apps.cluster``'s Ray).
+
+    ``run`` simulates each episode (:func:`~.episodes.record_episode`) and hands its recording
+    to ``done`` in this process, once per episode, in any order; the run stores it in the cache
+    (so the workers need no shared disk). It raises if an episode cannot be simulated.
+    """
+
+    description: str
+
+    def run(
+        self, episodes: Sequence[Episode], done: Callable[[Episode, dict[str, Any]], None]
+    ) -> None: ...
 
 
 def _busy(out: Path) -> BenchmarkError:
@@ -209,8 +235,15 @@ def _preflight(config: BenchmarkConfig) -> None:
             env.close()
 
 
-def run_benchmark(config: BenchmarkConfig, argv: Sequence[str] | None = None) -> dict[str, Any]:
+def run_benchmark(
+    config: BenchmarkConfig,
+    argv: Sequence[str] | None = None,
+    executor: EpisodeExecutor | None = None,
+) -> dict[str, Any]:
     """Run the benchmark described by ``config``; returns the results written to ``--out``.
+
+    ``executor`` simulates the episodes instead of the ``--jobs`` local processes (the videos
+    are still rendered here, from the cache).
 
     Raises
     ------
@@ -219,12 +252,14 @@ def run_benchmark(config: BenchmarkConfig, argv: Sequence[str] | None = None) ->
         anything is simulated; or a controller that cannot be built.
     """
     try:
-        return _run(config, argv)
+        return _run(config, argv, executor)
     except ControllerSpecError as exc:
         raise BenchmarkError(str(exc)) from exc
 
 
-def _run(config: BenchmarkConfig, argv: Sequence[str] | None) -> dict[str, Any]:
+def _run(
+    config: BenchmarkConfig, argv: Sequence[str] | None, executor: EpisodeExecutor | None
+) -> dict[str, Any]:
     started = time.perf_counter()
     _validate(config)
     out = Path(config.out)
@@ -247,15 +282,18 @@ def _run(config: BenchmarkConfig, argv: Sequence[str] | None) -> dict[str, Any]:
         jobs_video = plan_videos(config, rows, cache_dir) if config.video else []
         pending_videos = [j for j in jobs_video if config.force or not video_done(j, marker_dir)]
         cached = len(episodes) - len(todo)
+        where = f"{config.jobs} job(s)" if executor is None else executor.description
         if config.progress:
             print(
                 f"ballbeam bench: {len(episodes)} episodes ({cached} cached, {len(todo)} to run"
                 + (f", {damaged} of them damaged in the cache" if damaged else "")
                 + "), "
-                f"{len(pending_videos)} video set(s), {config.jobs} job(s) -> {out}",
+                f"{len(pending_videos)} video set(s), {where} -> {out}",
                 file=sys.stderr,
             )
-        _execute(config, todo, pending_videos, cache_dir, marker_dir)
+        if executor is not None:
+            _execute_elsewhere(config, executor, todo, cache_dir)
+        _execute(config, todo if executor is None else [], pending_videos, cache_dir, marker_dir)
         results = score(config, rows, cache_dir)
         wall = time.perf_counter() - started
         meta = {
@@ -275,6 +313,7 @@ def _run(config: BenchmarkConfig, argv: Sequence[str] | None) -> dict[str, Any]:
             ),
             "versions": versions(VERSIONS_OF),
             "cpu_count": os.cpu_count(),
+            "executor": where,
         }
         # The simulation's own cost, the same on a cached rerun: each episode's loop wall time
         # (one worker each), summed over the distinct episodes scored.
@@ -284,6 +323,29 @@ def _run(config: BenchmarkConfig, argv: Sequence[str] | None) -> dict[str, Any]:
         results["videos"] = [p for j in jobs_video for p in j.outputs]
         _write_outputs(out, results, config, rows, cache_dir)
     return results
+
+
+def _describe(ep: Episode) -> str:
+    return f"{ep.label} {ep.scenario} {ep.variant} s{ep.seed}".strip()
+
+
+def _execute_elsewhere(
+    config: BenchmarkConfig, executor: EpisodeExecutor, todo: list[Episode], cache_dir: Path
+) -> None:
+    """Simulate ``todo`` through ``executor``; store each recording here, once checked."""
+    bar = _Progress(len(todo), "episodes", config.progress)
+
+    def done(ep: Episode, recording: dict[str, Any]) -> None:
+        problem = recording_problem(recording, ep.key, ep)
+        if problem is not None:
+            raise BenchmarkError(f"{executor.description} returned episode {ep.key}: {problem}")
+        save_recording(cache_path(cache_dir, ep.key), recording)
+        bar.update(postfix=_describe(ep))
+
+    try:
+        executor.run(todo, done)
+    finally:
+        bar.close()
 
 
 def _execute(
@@ -310,7 +372,7 @@ def _execute(
             for ep in todo:
                 episode_job(ep, str(cache_dir))
                 remaining.discard(ep.key)
-                bar.update(postfix=f"{ep.label} {ep.scenario} {ep.variant} s{ep.seed}".strip())
+                bar.update(postfix=_describe(ep))
             for job in videos:
                 video_job(job, str(marker_dir))
                 vbar.update(postfix=job.scenario)
@@ -346,10 +408,7 @@ def _execute(
                         future.result()  # re-raises a worker's exception
                         if kind == "episode":
                             remaining.discard(item.key)
-                            bar.update(
-                                postfix=f"{item.label} {item.scenario} {item.variant} "
-                                f"s{item.seed}".strip()
-                            )
+                            bar.update(postfix=_describe(item))
                         else:
                             vbar.update(postfix=item.scenario)
                     submit()
@@ -426,6 +485,12 @@ def _write_outputs(
         recordings = {label: read_recording(cache_dir, key) for label, key in first.items()}
         plot_scenario(path, scenario, recordings, scenario.theory)
         plots.append(str(path))
+    results["randomized"] = randomized_summary(results, rows, cache_dir)
+    for name in dict.fromkeys(entry["scenario"] for entry in results["randomized"]):
+        path = out / "plots" / f"{name}_errors.png"
+        entries = [e for e in results["randomized"] if e["scenario"] == name]
+        plot_error_histogram(path, entries, results["episodes"])
+        plots.append(str(path))
     results["plots"] = plots
     table = summary + theory
     with atomic_write(out / "benchmark.csv", newline="") as handle:
@@ -436,5 +501,6 @@ def _write_outputs(
         handle.write(csv_text(results["steps"] or [{"scenario": ""}]))
     with atomic_write(out / "benchmark.md") as handle:
         handle.write(markdown(summary, theory, results["flaw_costs"], results["meta"]))
+        handle.write(randomized_markdown(results["randomized"]))
     with atomic_write(out / "benchmark.json") as handle:
         json.dump(json_safe(results), handle, indent=1, allow_nan=False)

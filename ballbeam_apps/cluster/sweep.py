@@ -1,0 +1,5 @@
+"""placeholder"""
+
+
+def main(argv=None) -> int:
+    raise SystemExit("not yet")
