@@ -21,6 +21,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "export-c": ("ballbeam_apps.export_c", "a controller as C for the bench's Arduino Uno"),
     "serial": ("ballbeam_apps.serial_twin", "the bench's Arduino on a pty (`ballbeam serial -h`)"),
     "fit": ("ballbeam_apps.fitting", "fit a bench file to a firmware log (`ballbeam fit -h`)"),
+    "sweep": ("ballbeam_apps.cluster", "sweep `ballbeam train` configurations on Ray Tune"),
 }
 """Subcommand -> (module whose ``main(argv)`` runs it, one-line description)."""
 

@@ -14,6 +14,7 @@ import os
 # Before Ray is imported: the nodes and the driver keep the loopback (see cluster.connect).
 os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
 
+import csv
 import json
 import math
 import signal
@@ -274,3 +275,81 @@ def test_ray_benchmark_survives_a_killed_worker(cluster: Any, tmp_path: Path) ->
     run_benchmark(BenchmarkConfig(out=tmp_path / "local", **config))
     assert _metrics(tmp_path / "ray") == _metrics(tmp_path / "local")
     assert math.isfinite(results["randomized"][0]["error_max_mm"])
+
+
+# --- ballbeam sweep ---------------------------------------------------------------------------
+
+TINY_SWEEP = """\
+algo: ppo
+timesteps: 256
+eval_freq: 256
+set: {n_envs: 1, n_steps: 128, batch_size: 64, n_epochs: 1, eval_randomized: 0,
+      checkpoint_freq: 256}
+train_args: [--vec-env, dummy]
+space:
+  seed: {grid: [1, 2]}
+  learning_rate: {grid: [3.0e-4, 1.0e-3]}
+search: grid
+early_stopping: {grace_period: 1, reduction_factor: 2, max_t: 4}
+"""
+"""Four trials of 256 steps, one evaluation each (the evaluation is most of a trial's time)."""
+
+
+def test_sweep_config_checks_and_arguments(tmp_path: Path) -> None:
+    from ballbeam_apps.cluster.sweep_config import load_sweep, run_name
+
+    path = tmp_path / "tiny.yml"
+    path.write_text(TINY_SWEEP)
+    sweep = load_sweep(path)
+    argv = sweep.train_argv({"seed": 2, "learning_rate": 0.001}, tmp_path, "r")
+    assert argv[argv.index("--seed") + 1] == "2" and "--timesteps" in argv
+    sets = argv[argv.index("--set") + 1 : argv.index("--vec-env")]
+    assert "learning_rate=0.001" in sets and "n_envs=1" in sets
+    assert run_name({"seed": 1, "learning_rate": 0.001}) == run_name(
+        {"learning_rate": 0.001, "seed": 1}
+    )
+    bad = {
+        "search: grid\nspace: {lr: {uniform: [0, 1]}}": "search: optuna",
+        "space: {lr: {normal: [0, 1]}}": "space.lr",
+        "space: {seed: {grid: [1]}}\nsearch: bayes": "allowed: grid, optuna",
+        "space: {seed: {grid: [1]}}\nwho: me": "unknown key",
+    }
+    for text, message in bad.items():
+        path.write_text(text)
+        with pytest.raises(ValueError, match=message):
+            load_sweep(path)
+
+
+def test_sweep_of_four_tiny_trials(cluster: Any, tmp_path: Path) -> None:
+    from ballbeam_apps.cluster.sweep import run_sweep
+    from ballbeam_apps.cluster.sweep_config import load_sweep
+
+    config = tmp_path / "tiny.yml"
+    config.write_text(TINY_SWEEP)
+    sweep = load_sweep(config)
+    out = tmp_path / "sweep"
+    best = run_sweep(sweep, out, cluster.address, verbose=0)
+    with (out / "sweep.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == 4 and {r["state"] for r in rows} == {"done"}
+    assert {(r["param.seed"], r["param.learning_rate"]) for r in rows} == {
+        (s, lr) for s in ("1", "2") for lr in ("0.0003", "0.001")
+    }
+    scores = [float(r["best_score"]) for r in rows]
+    assert best["score"] == min(scores) and best["trials"] == 4
+    assert json.loads((out / "best.json").read_text()) == best
+    # Every trial is a whole ballbeam train run next to the results, its score from eval.csv.
+    for row in rows:
+        run = out / "runs" / row["run"]
+        assert (run / "final" / "final_model.zip").is_file()
+        with (run / "eval.csv").open() as handle:
+            evaluated = [float(r["score"]) for r in csv.DictReader(handle)]
+        assert min(evaluated) == pytest.approx(float(row["best_score"]), abs=1e-9)
+    assert Path(best["best_model"]).is_file()
+    assert f"--run-name {Path(best['run_dir']).name}" in best["command"]
+    # Resumable: a finished sweep resumes to the same result without training again.
+    stamp = {r["run"]: (out / "runs" / r["run"] / "eval.csv").stat().st_mtime for r in rows}
+    assert run_sweep(sweep, out, cluster.address, resume=True, verbose=0) == best
+    assert stamp == {r: (out / "runs" / r / "eval.csv").stat().st_mtime for r in stamp}
+    with pytest.raises(SystemExit, match="--resume"):
+        run_sweep(sweep, out, cluster.address, verbose=0)
