@@ -210,10 +210,13 @@ def test_ray_benchmark_matches_the_local_pool(cluster: Any, tmp_path: Path) -> N
     assert len({where["node"] for where in executor.placements.values()}) == 2  # both nodes
     assert _metrics(tmp_path / "ray") == _metrics(tmp_path / "local")
     _assert_same_recordings(tmp_path / "ray", tmp_path / "local")
-    # The driver wrote the cache: a rerun finds every episode there.
-    rerun = BenchmarkConfig(out=tmp_path / "ray", **config)
-    again = run_benchmark(rerun, executor=_executor(cluster))
-    assert again["meta"]["episodes_run"] == 0
+    # The driver wrote the cache: a rerun (the command line's --ray) finds every episode there.
+    argv = ["--controllers", "pd,lqr_fast", "--scenarios", "square,robust", "--seeds", "3"]
+    argv += ["--duration", "3", "--no-video", "--no-progress", "--out", str(tmp_path / "ray")]
+    assert bench_main([*argv, "--ray", cluster.address]) == 0
+    again = json.loads((tmp_path / "ray" / "benchmark.json").read_text())
+    assert again["meta"]["episodes_run"] == 0 and again["meta"]["episodes_cached"] == 12
+    assert again["meta"]["executor"].startswith(f"Ray at {cluster.address}")
 
 
 def _descends_from(pid: int, ancestor: int) -> bool:

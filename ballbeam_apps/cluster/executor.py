@@ -27,7 +27,7 @@ RETRIES = 3
 """Times Ray runs an episode's task again after its worker process or node died."""
 IN_FLIGHT_PER_CPU = 2
 """Tasks submitted ahead per cluster CPU: the workers never wait for the driver, and the
-recordings waiting in the object store stay few (a 40 s episode's is about 0.15 MB)."""
+recordings waiting in the object store stay few (a 40 s episode's is about 0.19 MB)."""
 
 
 class CodeMismatch(RuntimeError):
