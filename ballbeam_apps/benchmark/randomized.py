@@ -28,6 +28,7 @@ __all__ = [
     "WORST",
     "loss_interval",
     "plot_error_histogram",
+    "plot_error_histograms",
     "randomized_markdown",
     "randomized_summary",
     "randomized_text",
@@ -229,6 +230,18 @@ def randomized_text(entries: list[dict[str, Any]]) -> str:
             f"max {e['error_max_mm']:.1f} mm; worst bench: seed {worst}"
         )
     return "\n".join(lines)
+
+
+def plot_error_histograms(
+    folder: Path, entries: list[dict[str, Any]], episodes: list[dict[str, Any]]
+) -> list[str]:
+    """``<scenario>_errors.png`` in ``folder`` for each randomised scenario; their paths."""
+    paths = []
+    for name in dict.fromkeys(e["scenario"] for e in entries):
+        path = folder / f"{name}_errors.png"
+        plot_error_histogram(path, [e for e in entries if e["scenario"] == name], episodes)
+        paths.append(str(path))
+    return paths
 
 
 def plot_error_histogram(

@@ -38,7 +38,7 @@ from ballbeam_apps.benchmark.episodes import (
 )
 from ballbeam_apps.benchmark.plots import plot_flaws, plot_scenario, plot_spread
 from ballbeam_apps.benchmark.randomized import (
-    plot_error_histogram,
+    plot_error_histograms,
     randomized_markdown,
     randomized_summary,
 )
@@ -486,11 +486,7 @@ def _write_outputs(
         plot_scenario(path, scenario, recordings, scenario.theory)
         plots.append(str(path))
     results["randomized"] = randomized_summary(results, rows, cache_dir)
-    for name in dict.fromkeys(entry["scenario"] for entry in results["randomized"]):
-        path = out / "plots" / f"{name}_errors.png"
-        entries = [e for e in results["randomized"] if e["scenario"] == name]
-        plot_error_histogram(path, entries, results["episodes"])
-        plots.append(str(path))
+    plots += plot_error_histograms(out / "plots", results["randomized"], results["episodes"])
     results["plots"] = plots
     table = summary + theory
     with atomic_write(out / "benchmark.csv", newline="") as handle:
