@@ -311,6 +311,19 @@ def test_sweep_config_checks_and_arguments(tmp_path: Path) -> None:
     assert run_name({"seed": 1, "learning_rate": 0.001}) == run_name(
         {"learning_rate": 0.001, "seed": 1}
     )
+    from ray.tune.schedulers import ASHAScheduler
+
+    from ballbeam_apps.cluster.sweep import _scheduler, _search
+
+    scheduler = _scheduler(sweep)  # ASHA on the evaluations, as the file says
+    assert isinstance(scheduler, ASHAScheduler)
+    path.write_text(TINY_SWEEP.replace("search: grid", "search: optuna\nsamples: 3"))
+    optuna_sweep = load_sweep(path)
+    search, samples = _search(optuna_sweep)
+    assert type(search).__name__ == "OptunaSearch" and samples == 3
+    assert type(optuna_sweep.param_space()["seed"]).__name__ == "Categorical"  # grid: a choice
+    path.write_text(TINY_SWEEP.replace("early_stopping: {", "early_stopping: false\n#"))
+    assert _scheduler(load_sweep(path)) is None
     bad = {
         "search: grid\nspace: {lr: {uniform: [0, 1]}}": "search: optuna",
         "space: {lr: {normal: [0, 1]}}": "space.lr",
