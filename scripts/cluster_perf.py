@@ -15,16 +15,19 @@ load average is printed: on a shared machine the figures are only comparable wit
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # the loopback, before Ray
-
 import argparse
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
+
+os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # the loopback, before Ray
+# One thread, as in the benchmark's workers (worker_init) and Ray's (OMP_NUM_THREADS=1): the
+# in-process baseline must not be slowed by a BLAS thread pool fighting for the cores.
+for _name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
 
 
 def _episodes(controller: str, n: int, duration: float) -> list[Any]:
