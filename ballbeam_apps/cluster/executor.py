@@ -70,7 +70,8 @@ class RayExecutor:
         retries: int = RETRIES,
     ) -> None:
         self.address, self.num_cpus, self.retries = address, num_cpus, retries
-        self.description = f"Ray at {address}" if address else "a local Ray instance"
+        self._where = f"Ray at {address}" if address else "a local Ray instance"
+        self.description = self._where
         self.placements: dict[str, dict[str, Any]] = {}
         """Episode key -> the node id and worker pid whose result was taken."""
         self._owns_connection = False
@@ -83,9 +84,9 @@ class RayExecutor:
         try:
             self._owns_connection |= connect(self.address, self.num_cpus)
         except (ConnectionError, RuntimeError, ValueError) as exc:
-            raise BenchmarkError(f"--ray: cannot connect to {self.description}: {exc}") from exc
+            raise BenchmarkError(f"--ray: cannot connect to {self._where}: {exc}") from exc
         cpus = int(self._ray.cluster_resources().get("CPU", 0))
-        self.description += f" ({cpus} CPUs)"
+        self.description = f"{self._where} ({cpus} CPUs)"
 
     def run(
         self, episodes: Sequence[Episode], done: Callable[[Episode, dict[str, Any]], None]
