@@ -86,7 +86,7 @@ class RayExecutor:
         except (ConnectionError, RuntimeError, ValueError) as exc:
             raise BenchmarkError(f"--ray: cannot connect to {self._where}: {exc}") from exc
         cpus = int(self._ray.cluster_resources().get("CPU", 0))
-        self.description = f"{self._where} ({cpus} CPUs)"
+        self.description = f"{self._where} ({cpus} CPU{'' if cpus == 1 else 's'})"
 
     def run(
         self, episodes: Sequence[Episode], done: Callable[[Episode, dict[str, Any]], None]
