@@ -135,12 +135,17 @@ def randomized_summary(
 
 
 def replay(
-    controller: str, seed: int, scenario: str = "robust", duration: float | None = None
+    controller: str,
+    seed: int,
+    scenario: str = "robust",
+    duration: float | None = None,
+    bench: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Simulate bench ``seed`` of randomised ``scenario`` again, as the benchmark did.
 
     The episode is planned exactly as ``ballbeam bench`` plans it (same environment, seed and
-    ``--duration`` cap; give the run's ``duration``) and recorded by
+    ``--duration`` cap; give the run's ``duration``, and for a run with ``--bench`` its table,
+    ``env_config["bench"]`` in ``benchmark.json``) and recorded by
     :func:`~.episodes.record_episode`: the same recording, arrays and ``meta``.
     """
     config = BenchmarkConfig(
@@ -148,6 +153,7 @@ def replay(
         scenarios=(scenario,),
         episodes={scenario: seed + 1},
         duration=duration,
+        bench=bench,
     )
     episodes, rows = plan_episodes(config)
     return record_episode(episodes[rows[0].keys[seed]])
