@@ -177,14 +177,22 @@ def cluster() -> Iterator[Any]:
     import ray
     from ray.cluster_utils import Cluster
 
-    nodes = Cluster(
-        initialize_head=True,
-        head_node_args={"num_cpus": 1, "node_ip_address": "127.0.0.1", "include_dashboard": False},
-        enable_token_auth=False,
-    )
+    from ballbeam_apps.cluster.connect import neutral_cwd
+
+    with neutral_cwd():  # the workers must import the installed ballbeam, not a checkout
+        nodes = Cluster(
+            initialize_head=True,
+            head_node_args={
+                "num_cpus": 1,
+                "node_ip_address": "127.0.0.1",
+                "include_dashboard": False,
+            },
+            enable_token_auth=False,
+        )
     try:
-        nodes.add_node(num_cpus=1, node_ip_address="127.0.0.1")
-        ray.init(address=nodes.address, _node_ip_address="127.0.0.1", include_dashboard=False)
+        with neutral_cwd():
+            nodes.add_node(num_cpus=1, node_ip_address="127.0.0.1")
+            ray.init(address=nodes.address, _node_ip_address="127.0.0.1", include_dashboard=False)
         nodes.wait_for_nodes()
         assert ray.cluster_resources()["CPU"] == 2
         yield nodes

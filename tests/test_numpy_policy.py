@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import pickle
+import re
 import subprocess
 import sys
 import zipfile
@@ -140,7 +141,9 @@ class _Evil:
 
 def test_nothing_but_tensors_is_unpickled(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     path = _with_policy_pth(tmp_path, pickle.dumps({"w": _Evil()}))
-    with pytest.raises(ValueError, match=r"evil.zip.*builtins.print is not part of a tensor"):
+    # Named as the pickle names it (Ray's progress bars, when loaded, replace builtins.print).
+    name = re.escape(f"{print.__module__}.{print.__qualname__}")
+    with pytest.raises(ValueError, match=rf"evil.zip.*{name} is not part of a tensor"):
         read_state_dict(path)
     assert "pwned" not in capsys.readouterr().out
 

@@ -183,9 +183,11 @@ def test_placement_holds_for_any_stable_pole_set(
     for preset in ("quanser", "ufpa"):
         A, B, C, _ = linear_model(preset)
         K = place_gain(A, B, poles)
-        np.testing.assert_allclose(np.poly(A - B @ K), np.real(np.poly(poles)), rtol=1e-7)
+        # 1e-6: near-repeated poles (hypothesis finds them) make ill-conditioned eigenvalues,
+        # computed to ~sqrt(eps) relative; the polynomial's coefficients err ~1e-7 then.
+        np.testing.assert_allclose(np.poly(A - B @ K), np.real(np.poly(poles)), rtol=1e-6)
         Ke = observer_gain(A, C, poles)
-        np.testing.assert_allclose(np.poly(A - Ke @ C), np.real(np.poly(poles)), rtol=1e-7)
+        np.testing.assert_allclose(np.poly(A - Ke @ C), np.real(np.poly(poles)), rtol=1e-6)
 
 
 def test_observer_error_converges_within_a_second() -> None:
