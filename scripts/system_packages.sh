@@ -1,11 +1,17 @@
 #!/usr/bin/env bash
-# The Debian packages the project needs: libosmesa6 (headless OpenGL for the videos and the
-# rendering tests), xvfb (a virtual X display: the test of render_mode="human"), gcc-avr,
-# avr-libc, binutils-avr and simavr (ballbeam export-c's AVR build and its avr-size and cycle
-# checks). Installs the missing ones when run as root with apt-get; otherwise prints the
-# command to run and exits 1 if any is missing.
+# The Debian packages the project needs. By default the benchmark's: libosmesa6 (headless
+# OpenGL for the videos). With --dev also those of the tests and tools: xvfb (a virtual X
+# display: the test of render_mode="human"), gcc-avr, avr-libc, binutils-avr and simavr
+# (ballbeam export-c's AVR build, its avr-size and cycle checks). Installs the missing ones
+# when run as root with apt-get; otherwise prints the command to run and exits 1 if any is
+# missing.
 set -euo pipefail
-PACKAGES=(libosmesa6 xvfb gcc-avr avr-libc binutils-avr simavr)
+PACKAGES=(libosmesa6)
+case "${1:-}" in
+    "") ;;
+    --dev) PACKAGES+=(xvfb gcc-avr avr-libc binutils-avr simavr) ;;
+    *) echo "usage: $0 [--dev]  (got '$1'; --dev adds the test and export-c packages)" >&2; exit 2 ;;
+esac
 if ! command -v dpkg-query >/dev/null; then
     echo "not a Debian system: install OSMesa yourself for headless videos" >&2
     exit 0

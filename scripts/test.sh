@@ -4,8 +4,9 @@
 # command and what CI runs (.ci/run).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-# System packages: OSMesa for headless rendering. Installed when missing and we may (root).
-bash scripts/system_packages.sh
+# System packages: OSMesa, Xvfb, the AVR toolchain and simavr. Installed when missing and we
+# may (root).
+bash scripts/system_packages.sh --dev
 VENV="${BALLBEAM_VENV:-.venv}"
 python3 -m venv "$VENV"
 # shellcheck disable=SC1091
