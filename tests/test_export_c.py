@@ -40,7 +40,7 @@ TOOLS = ("cc", "make", "avr-gcc", "avr-size", "simavr")
 def _tools() -> None:
     missing = [t for t in TOOLS if shutil.which(t) is None]
     if missing:
-        pytest.fail(f"missing tools {missing}: bash scripts/system_packages.sh installs them")
+        pytest.fail(f"missing tools {missing}: bash scripts/system_packages.sh --dev installs them")
 
 
 @pytest.fixture(scope="module")

@@ -1,8 +1,8 @@
 """``render_mode="human"``: refused at make without a display; under Xvfb a window shows the bench.
 
 The window test starts its own X server (Xvfb, Debian package ``xvfb``, in
-scripts/system_packages.sh) on a display number Xvfb picks itself (``-displayfd``), waits a
-bounded time for it, and always stops it.
+``scripts/system_packages.sh --dev``) on a display number Xvfb picks itself (``-displayfd``),
+waits a bounded time for it, and always stops it.
 """
 
 from __future__ import annotations
