@@ -334,23 +334,27 @@ class BallBeamPhysics:
 
     def _seat_ball(self, x: float, y: float, v: float) -> None:
         theta = self.beam_angle()
-        omega_beam = self.beam_rate()
-        e_x, e_z = self._beam_axes(theta)
-        # Relative to the hinge (the beam rotates about it), from beam-frame coordinates.
-        rel = (
-            (x - self._jx) * e_x
-            + (self.params.ball_rest_z - self._jz) * e_z
-            + np.array([0.0, y - self._dy, 0.0])
-        )
+        w = self.beam_rate()
+        c, s = math.cos(theta), math.sin(theta)  # the beam's axes e_x (c, 0, −s), e_z (s, 0, c)
+        # Relative to the hinge (the beam rotates about it), from beam-frame coordinates (in
+        # scalars, the operations of the vector form term by term).
+        a, b = x - self._jx, self.params.ball_rest_z - self._jz
+        r0 = a * c + b * s + 0.0
+        r1 = a * 0.0 + b * 0.0 + (y - self._dy)
+        r2 = a * -s + b * c + 0.0
         qa, da = self._ball_qpos, self._ball_dof
-        self.data.qpos[qa : qa + 3] = np.asarray(self._pivot) + rel
+        px, py, pz = self._pivot
+        self.data.qpos[qa : qa + 3] = (px + r0, py + r1, pz + r2)
         self.data.qpos[qa + 3 : qa + 7] = (1.0, 0.0, 0.0, 0.0)
         # Velocity of the seat point carried by the beam's rotation (ω ŷ × rel), plus rolling.
-        omega = np.array([0.0, omega_beam, 0.0])
-        self.data.qvel[da : da + 3] = np.cross(omega, rel) + v * e_x
+        self.data.qvel[da : da + 3] = (
+            (w * r2 - 0.0 * r1) + v * c,
+            (0.0 * r0 - 0.0 * r2) + v * 0.0,
+            (0.0 * r1 - w * r0) + v * -s,
+        )
         spin = v / self.params.ball.rolling_radius
         # Free-joint angular velocity is in the body frame; the ball's frame is the world's.
-        self.data.qvel[da + 3 : da + 6] = (0.0, omega_beam + spin, 0.0)
+        self.data.qvel[da + 3 : da + 6] = (0.0, w + spin, 0.0)
         mujoco.mj_forward(self.model, self.data)
 
     def set_beam_angle(self, theta: float) -> None:

@@ -136,17 +136,22 @@ class SensorPair:
         if randomize is None:
             randomize = self._randomize
         unit = self.params.randomized(self._rng) if randomize else self.params
-        self._unit = unit
         self._periods = (unit.period_left_s, unit.period_right_s)
         self._phases = tuple(float(p) for p in self._rng.uniform(0.0, 1.0, 2) * self._periods)
-        self._curves = (_curve(unit, LEFT), _curve(unit, RIGHT))
-        self._range_lut = calibrated_range_lut(unit) if self.recalibrate else _RANGE_LUT_MM
-        # Burst timing scales with each sensor's own clock (see spike_timing_period_s).
-        scales = [period / unit.spike_timing_period_s for period in self._periods]
-        self._spike_delay_s = tuple(unit.spike_first_delay_s * s for s in scales)
-        self._spike_interval_s = tuple(unit.spike_interval_s * s for s in scales)
-        # Positions older than two periods can no longer be needed by any update.
-        self._lookback_s = 2.0 * max(self._periods) + unit.sample_spacing_s
+        same_unit = unit is getattr(self, "_unit", None) and self._lut_of == self.recalibrate
+        self._unit = unit
+        if not same_unit:  # the unit's curves, table and timing (kept while the unit is)
+            self._curves = (_curve(unit, LEFT), _curve(unit, RIGHT))
+            self._range_lut = calibrated_range_lut(unit) if self.recalibrate else _RANGE_LUT_MM
+            self._lut_of = self.recalibrate
+            # Burst timing scales with each sensor's own clock (see spike_timing_period_s).
+            scales = [period / unit.spike_timing_period_s for period in self._periods]
+            self._spike_delay_s = tuple(unit.spike_first_delay_s * s for s in scales)
+            self._spike_interval_s = tuple(unit.spike_interval_s * s for s in scales)
+            # Positions older than two periods can no longer be needed by any update.
+            self._lookback_s = 2.0 * max(self._periods) + unit.sample_spacing_s
+            self._knots = np.array([[c.u_knots, c.code_knots] for c in self._curves])
+            self._unit_params = self._pack_kernel_params()
         self._hist_t = np.empty(64)
         self._hist_x = np.empty(64)
         self._n_hist = 0
@@ -163,8 +168,10 @@ class SensorPair:
         self._draw_normals = np.zeros((2, _DRAW_BLOCK))
         self._draw_heights = np.zeros((2, _DRAW_BLOCK, unit.spike_count), dtype=np.int64)
         self._faults: list[SensorFault | None] = [None, None]
-        self._kernel_params = self._pack_kernel_params()
-        self._knots = np.array([[c.u_knots, c.code_knots] for c in self._curves])
+        self._kernel_params = self._unit_params.copy()
+        for s in (LEFT, RIGHT):  # this episode's clock phases
+            q = _kernel.PER_SENSOR_START + s * _kernel.PER_SENSOR
+            self._kernel_params[q + _kernel.PHASE_S] = self._phases[s]
 
     def _pack_kernel_params(self) -> NDArray[np.float64]:
         """This episode's scalars in sensor_kernel's layout (faults: none)."""
