@@ -486,6 +486,8 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
 
     def _end_frame(self, value: float) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """After the frame's physics: observation, reward, episode ends, info."""
+        if self._compiled is not None:
+            return self._end_compiled_frame(value)
         physics = self.physics
         obs_raw = self._obs_raw if self._sense_first else self._sample()
         self._obs_raw = None
@@ -515,6 +517,44 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, truncated, info
+
+    def _end_compiled_frame(
+        self, value: float
+    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """:meth:`_end_frame` of the compiled frame (the UFPA bench, no linkage, sampled at the
+        frame's start), its calls inlined: the same values and the same info, key for key."""
+        raw, self._obs_raw = self._obs_raw, None
+        t = float(self.data.time)
+        x_ref = self._x_ref = self.reference(t)
+        x, v, theta, rate, on_beam, warned = self._compiled.after()  # type: ignore[union-attr]
+        obs, readings = self._observe(raw, last_action=value, state=(x, v, theta, rate))
+        self._last_readings = readings
+        total, parts = reward(self.reward_weights, x - x_ref, value, self._last_action)
+        self._last_action = value
+        theta_cmd = self._theta_cmd = value * self.command_limit
+        info: dict[str, Any] = {
+            "t": t,
+            "x": x,
+            "x_ref": x_ref,
+            "theta": theta,
+            "theta_cmd": theta_cmd,
+            "action_clipped": self._action_clipped,
+            **readings,
+        }
+        if self.sensor_kind != "ideal" and not self._track:
+            self._add_sensor_faults(info)
+        info.update(parts)
+        terminated, truncated = False, False
+        if not on_beam:
+            terminated, info["termination"] = True, "ball_left_beam"
+        elif abs(x) > self.physics.params.sensed_travel:
+            terminated, info["termination"] = True, "ball_left_sensed_travel"
+        if warned:
+            truncated, info["truncation"] = True, "physics_warning"
+            info["physics_warnings"] = self.physics.warnings()
+        if self.render_mode == "human":
+            self.render()
+        return obs, total, terminated, truncated, info
 
     def _apply_forces(self) -> None:
         # Rolling resistance: a force against the ball's motion along the beam, refreshed once
@@ -546,14 +586,18 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
             info["servo_angle"] = physics.horn_angle()  # Nascimento's θ; "theta" is the beam's α
         info.update(getattr(self, "_last_readings", {}))
         if self.sensor_kind != "ideal" and not self._track:
-            faults = self.sensors.faults
-            if faults[0] is not None or faults[1] is not None:
-                info["sensor_faults"] = {
-                    name: fault.kind
-                    for name, fault in zip(("left", "right"), faults, strict=True)
-                    if fault is not None
-                }
+            self._add_sensor_faults(info)
         return info
+
+    def _add_sensor_faults(self, info: dict[str, Any]) -> None:
+        """``info["sensor_faults"]``: the Sharp pair's faults in force, if any."""
+        faults = self.sensors.faults
+        if faults[0] is not None or faults[1] is not None:
+            info["sensor_faults"] = {
+                name: fault.kind
+                for name, fault in zip(("left", "right"), faults, strict=True)
+                if fault is not None
+            }
 
     # --- domain randomisation ------------------------------------------------------------------
     def _randomize(self, rng: np.random.Generator) -> dict[str, float]:

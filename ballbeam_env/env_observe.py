@@ -54,8 +54,9 @@ class Observations:
             return x
         # The windows are read within this step (mode filter): one buffer serves every step,
         # except where they are the observation itself, which must be a fresh array.
-        out = None if self.obs_mode == "adc" else self._windows
-        return self.sensors.adc_windows(physics.time, x, out=out)
+        if self.obs_mode == "adc":
+            return self.sensors.adc_windows(physics.time, x)
+        return self.sensors._adc_windows_into(physics.time, x, self._windows)  # noqa: SLF001
 
     def _observe(
         self,

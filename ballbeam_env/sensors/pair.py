@@ -394,6 +394,13 @@ class SensorPair:
         self._fill(out.reshape(-1), float(t), self._runs)
         return out
 
+    def _adc_windows_into(self, t: float, x: float, out: NDArray[np.uint8]) -> NDArray[np.uint8]:
+        """:meth:`adc_windows` into the environment's own buffer ``out`` (known to be a
+        C-contiguous (2, samples_per_window) uint8 array: not checked again), t a float."""
+        self._record(t, x)
+        self._fill(out.reshape(-1), t, self._runs)
+        return out
+
     def raw_samples(self, t: float, x: float, sensor: int, n_samples: int) -> NDArray[np.uint8]:
         """n consecutive raw conversions of one channel from time t (as Côrte Real (2021) Fig. 12).
 

@@ -108,11 +108,13 @@ class BallBeamVectorEnv(VectorEnv):
         self._elapsed = [0] * n
         self._autoreset = np.zeros(n, dtype=bool)
         self._results: list[Any] = [None] * n
+        self._rewards = np.zeros(n)
+        self._term = np.zeros(n, dtype=bool)
+        self._trunc = np.zeros(n, dtype=bool)
         self.bench_infos: list[dict[str, Any] | None] = [None] * n
         """Each bench's own info of the last step or reset (None: not reset), as the single
         env gives it; with SAME_STEP, an ended bench's reset info with ``final_obs`` and
         ``final_info``."""
-        self._values = np.zeros(n)
 
     # --- reset --------------------------------------------------------------------------------
     def reset(
@@ -184,7 +186,7 @@ class BallBeamVectorEnv(VectorEnv):
         """One 20 ms frame of every bench (the BB01: one 2 ms sample)."""
         values = self._checked_actions(actions)
         check_installed()
-        envs, results = self.envs, self._results
+        envs = self.envs
         mode = self.autoreset_mode
         if mode is AutoresetMode.DISABLED and self._autoreset.any():
             i = int(np.flatnonzero(self._autoreset)[0])
@@ -194,57 +196,45 @@ class BallBeamVectorEnv(VectorEnv):
             )
         resetting = self._autoreset.tolist() if mode is AutoresetMode.NEXT_STEP else None
         actions = values.tolist()
+        obs, rewards, terminated, truncated = self._obs, self._rewards, self._term, self._trunc
+        infos: list[dict[str, Any] | None] = [None] * self.num_envs
+        elapsed, limit = self._elapsed, self.max_episode_steps
+        same_step = mode is AutoresetMode.SAME_STEP
+        step = mujoco.mj_step
 
+        # Each bench's whole step in its worker: the frame, the time limit (as TimeLimit) and,
+        # with SAME_STEP, the reset; results go straight into the batch arrays (own rows only).
         def job(i: int) -> None:
             env = envs[i]
             if resetting is not None and resetting[i]:
-                results[i] = env.reset()
+                obs[i], infos[i] = env.reset()
+                elapsed[i] = 0
+                rewards[i], terminated[i], truncated[i] = 0.0, False, False
                 return
             value = env._begin_frame(env._clip(actions[i]))  # noqa: SLF001
-            mujoco.mj_step(env.model, env.data, nstep=env.frame_skip)
-            results[i] = env._end_frame(value)  # noqa: SLF001
-
-        self.workers.run(job)
-        return self._collect(resetting)
-
-    def _collect(
-        self, resetting: list[bool] | None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        n = self.num_envs
-        rewards, terminated, truncated = [0.0] * n, [False] * n, [False] * n
-        observations: list[Any] = [None] * n
-        infos: list[dict[str, Any] | None] = [None] * n
-        limit = self.max_episode_steps
-        same_step = self.autoreset_mode is AutoresetMode.SAME_STEP
-        results, elapsed = self._results, self._elapsed
-        for i in range(n):
-            result, results[i] = results[i], None
-            if resetting is not None and resetting[i]:
-                observations[i], infos[i] = result
-                elapsed[i] = 0
-                continue
-            obs, reward, term, trunc, info = result
+            step(env.model, env.data, nstep=env.frame_skip)
+            o, reward, term, trunc, info = env._end_frame(value)  # noqa: SLF001
             elapsed[i] += 1
             if limit is not None and elapsed[i] >= limit:
                 trunc = True  # as TimeLimit
             rewards[i], terminated[i], truncated[i] = reward, term, trunc
             if same_step and (term or trunc):
-                final = {"final_obs": obs, "final_info": info}
-                obs, info = self.envs[i].reset()
+                final = {"final_obs": o, "final_info": info}
+                o, info = env.reset()
                 elapsed[i] = 0
                 info = {**final, **info}
-            observations[i], infos[i] = obs, info
-        self._obs[:] = observations
+            obs[i], infos[i] = o, info
+
+        self.workers.run(job)
         self.bench_infos = infos
-        term_array, trunc_array = np.array(terminated), np.array(truncated)
-        done = term_array | trunc_array
+        done = terminated | truncated
         self._autoreset = np.zeros_like(done) if same_step else done  # SAME_STEP: reset already
         return (
-            self._obs.copy(),
-            np.array(rewards, dtype=np.float64),
-            term_array,
-            trunc_array,
-            batch_infos(infos, n) if self.batch_info else {},
+            obs.copy(),
+            rewards.copy(),
+            terminated.copy(),
+            truncated.copy(),
+            batch_infos(infos, self.num_envs) if self.batch_info else {},
         )
 
     # --- the benches --------------------------------------------------------------------------
