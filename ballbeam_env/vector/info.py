@@ -27,13 +27,15 @@ def batch_infos(infos: list[dict[str, Any] | None], n: int) -> dict[str, Any]:
         if info:
             keys.update(dict.fromkeys(info))
     dicts = [info if info is not None else {} for info in infos]
+    common = set(keys).intersection(*dicts)  # the keys every bench has (the common case)
     out: dict[str, Any] = {}
     for key in keys:
-        values = [info.get(key, _MISSING) for info in dicts]
-        complete = not any(value is _MISSING for value in values)  # the common case
+        complete = key in common
         if complete:
+            values = [info[key] for info in dicts]
             mask = np.ones(n, dtype=bool)
         else:
+            values = [info.get(key, _MISSING) for info in dicts]
             mask = np.array([value is not _MISSING for value in values], dtype=bool)
         have = [value for value in values if value is not _MISSING] if not complete else values
         first = have[0]
