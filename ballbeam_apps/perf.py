@@ -215,19 +215,27 @@ def measure_render(frames: int) -> float | None:
 
 
 def _print_vector(frames: int, bench_steps: int, rounds: int) -> None:
-    """The native vector env's µs per bench-step against raw physics, 1 and 2 workers."""
+    """The native vector env's µs per bench-step against raw physics, 1 and 2 workers: the
+    wall clock, and for one worker also the calling thread's CPU time (robust on a busy
+    machine: the spells when other jobs hold the core are left out)."""
     raw_run, raw_close = _raw_runner(frames)
-    times = measure_vector(bench_steps, raw_run, frames, rounds=max(min(rounds, 5), 1))
+    times, cpu = measure_vector(bench_steps, raw_run, frames, rounds=max(min(rounds, 5), 1))
     raw_close()
-    raw_us = times["raw"]
-    print(f"\nnative vector env (ballbeam_env.vector), µs per bench-step; raw {raw_us:.1f} µs")
-    print(f"{'N':>4}  {'workers=1':>16}  {'workers=2':>16}  2 vs 1 (≥ 1.8 for N ≥ 32)")
+    raw_us, raw_cpu = times["raw"], cpu["raw"]
+    print(
+        f"\nnative vector env (ballbeam_env.vector), µs per bench-step; raw {raw_us:.1f} µs "
+        f"(CPU {raw_cpu:.1f} µs)"
+    )
+    print(
+        f"{'N':>4}  {'workers=1':>16}  {'workers=2':>16}  2 vs 1 (≥ 1.8 for N ≥ 32)  "
+        "workers=1 by CPU time"
+    )
     for n in (1, 8, 32, 64):
-        one, two = times[(n, 1)], times[(n, 2)]
+        one, two, one_cpu = times[(n, 1)], times[(n, 2)], cpu[(n, 1)]
         target = " (≤ 1.15)" if n >= 32 else ""
         print(
             f"{n:>4}  {one:>7.1f} = {one / raw_us:4.2f}×  {two:>7.1f} = {two / raw_us:4.2f}×  "
-            f"{one / two:.2f} ×{target}"
+            f"{one / two:.2f} ×{'':>22}  {one_cpu:>7.1f} = {one_cpu / raw_cpu:4.2f}×{target}"
         )
 
 

@@ -49,18 +49,20 @@ def _commands(n: int) -> np.ndarray:
     )
 
 
-def _vector_runner(n: int, workers: int, steps: int) -> tuple[Callable[[], float], Callable]:
+def _vector_runner(
+    n: int, workers: int, steps: int
+) -> tuple[Callable[[], tuple[float, float]], Callable]:
     from ballbeam_env.vector import BallBeamVectorEnv
 
     vec = BallBeamVectorEnv(n, workers=workers, reference="sine")
     actions = [np.full((n, 1), a, dtype=np.float32) for a in _commands(steps)]
 
-    def run() -> float:
+    def run() -> tuple[float, float]:
         vec.reset(seed=0)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.thread_time()
         for a in actions:
             vec.step(a)  # NEXT_STEP autoreset: a lost ball is reset in the next step
-        return time.perf_counter() - start
+        return time.perf_counter() - start, time.thread_time() - cpu
 
     return run, vec.close
 
@@ -72,29 +74,42 @@ def measure_vector(
     sizes: tuple[int, ...] = (1, 8, 32, 64),
     workers: tuple[int, ...] = (1, 2),
     rounds: int = 3,
-) -> dict[tuple[int, int] | str, float]:
-    """µs per bench-step of the vector env for each (N, workers), and ``"raw"``: µs per frame
-    of ``raw()`` (which times ``raw_frames`` raw frames), rounds interleaved, best kept.
+) -> tuple[dict[tuple[int, int] | str, float], dict[tuple[int, int] | str, float]]:
+    """(wall, cpu): µs per bench-step of the vector env for each (N, workers), and ``"raw"``:
+    µs per frame of ``raw()`` (which times ``raw_frames`` raw frames), rounds interleaved, best
+    kept. ``cpu`` is the calling thread's CPU time (``time.thread_time``): with one worker all
+    the work, and unlike the wall clock it leaves out the spells when other jobs hold the core.
 
     Each case runs about ``bench_steps`` bench-steps per round (``bench_steps // N`` vector
     steps, at least 10)."""
-    runners: dict[tuple[int, int] | str, tuple[Callable[[], float], Callable, int]] = {
-        "raw": (raw, lambda: None, raw_frames)
-    }
+
+    def raw_run() -> tuple[float, float]:
+        cpu = time.thread_time()
+        wall = raw()
+        return wall, time.thread_time() - cpu
+
+    runners: dict[tuple[int, int] | str, tuple[Callable[[], tuple[float, float]], Callable, int]]
+    runners = {"raw": (raw_run, lambda: None, raw_frames)}
     for n in sizes:
         steps = max(bench_steps // n, 10)
         for w in workers:
             run, close = _vector_runner(n, w, steps)
             runners[(n, w)] = (run, close, n * steps)
-    best = dict.fromkeys(runners, math.inf)
+    wall = dict.fromkeys(runners, math.inf)
+    cpu = dict.fromkeys(runners, math.inf)
     for run, _, _ in runners.values():  # warm-up
         run()
     for _ in range(rounds):
         for key, (run, _, _) in runners.items():
-            best[key] = min(best[key], run())
+            w, c = run()
+            wall[key], cpu[key] = min(wall[key], w), min(cpu[key], c)
     for _, close, _ in runners.values():
         close()
-    return {key: best[key] / runners[key][2] * 1e6 for key in runners}
+    scale = {key: 1e6 / runners[key][2] for key in runners}
+    return (
+        {key: wall[key] * scale[key] for key in runners},
+        {key: cpu[key] * scale[key] for key in runners},
+    )
 
 
 _RATE = re.compile(r"(\d+) steps/s in learn")
