@@ -219,7 +219,9 @@ def _print_vector(frames: int, bench_steps: int, rounds: int) -> None:
     wall clock, and for one worker also the calling thread's CPU time (robust on a busy
     machine: the spells when other jobs hold the core are left out)."""
     raw_run, raw_close = _raw_runner(frames)
-    times, cpu = measure_vector(bench_steps, raw_run, frames, rounds=max(min(rounds, 5), 1))
+    times, cpu, cores = measure_vector(
+        bench_steps, raw_run, frames, rounds=max(min(rounds, 5), 1)
+    )
     raw_close()
     raw_us, raw_cpu = times["raw"], cpu["raw"]
     print(
@@ -227,15 +229,16 @@ def _print_vector(frames: int, bench_steps: int, rounds: int) -> None:
         f"(CPU {raw_cpu:.1f} µs)"
     )
     print(
-        f"{'N':>4}  {'workers=1':>16}  {'workers=2':>16}  2 vs 1 (≥ 1.8 for N ≥ 32)  "
-        "workers=1 by CPU time"
+        f"{'N':>4}  {'workers=1':>16}  {'workers=2':>16}  2 vs 1 (≥ 1.8 for N ≥ 32; cores "
+        "the 2 got)  workers=1 by CPU time"
     )
     for n in (1, 8, 32, 64):
         one, two, one_cpu = times[(n, 1)], times[(n, 2)], cpu[(n, 1)]
         target = " (≤ 1.15)" if n >= 32 else ""
         print(
             f"{n:>4}  {one:>7.1f} = {one / raw_us:4.2f}×  {two:>7.1f} = {two / raw_us:4.2f}×  "
-            f"{one / two:.2f} ×{'':>22}  {one_cpu:>7.1f} = {one_cpu / raw_cpu:4.2f}×{target}"
+            f"{one / two:.2f} × ({cores[(n, 2)]:.2f} cores){'':>23}  "
+            f"{one_cpu:>7.1f} = {one_cpu / raw_cpu:4.2f}×{target}"
         )
 
 

@@ -51,18 +51,19 @@ def _commands(n: int) -> np.ndarray:
 
 def _vector_runner(
     n: int, workers: int, steps: int
-) -> tuple[Callable[[], tuple[float, float]], Callable]:
+) -> tuple[Callable[[], tuple[float, float, float]], Callable]:
     from ballbeam_env.vector import BallBeamVectorEnv
 
     vec = BallBeamVectorEnv(n, workers=workers, reference="sine")
     actions = [np.full((n, 1), a, dtype=np.float32) for a in _commands(steps)]
 
-    def run() -> tuple[float, float]:
+    def run() -> tuple[float, float, float]:
         vec.reset(seed=0)
-        start, cpu = time.perf_counter(), time.thread_time()
+        start, cpu, process = time.perf_counter(), time.thread_time(), time.process_time()
         for a in actions:
             vec.step(a)  # NEXT_STEP autoreset: a lost ball is reset in the next step
-        return time.perf_counter() - start, time.thread_time() - cpu
+        wall = time.perf_counter() - start
+        return wall, time.thread_time() - cpu, time.process_time() - process
 
     return run, vec.close
 
@@ -75,20 +76,24 @@ def measure_vector(
     workers: tuple[int, ...] = (1, 2),
     rounds: int = 3,
 ) -> tuple[dict[tuple[int, int] | str, float], dict[tuple[int, int] | str, float]]:
-    """(wall, cpu): µs per bench-step of the vector env for each (N, workers), and ``"raw"``:
-    µs per frame of ``raw()`` (which times ``raw_frames`` raw frames), rounds interleaved, best
-    kept. ``cpu`` is the calling thread's CPU time (``time.thread_time``): with one worker all
-    the work, and unlike the wall clock it leaves out the spells when other jobs hold the core.
+    """(wall, cpu, cores): µs per bench-step of the vector env for each (N, workers), and
+    ``"raw"``: µs per frame of ``raw()`` (which times ``raw_frames`` raw frames), rounds
+    interleaved, best kept. ``cpu`` is the calling thread's CPU time (``time.thread_time``):
+    with one worker all the work, and unlike the wall clock it leaves out the spells when other
+    jobs hold the core. ``cores``: the process's CPU time over the wall clock in the best round
+    (how many cores the workers got).
 
     Each case runs about ``bench_steps`` bench-steps per round (``bench_steps // N`` vector
     steps, at least 10)."""
 
-    def raw_run() -> tuple[float, float]:
+    def raw_run() -> tuple[float, float, float]:
         cpu = time.thread_time()
         wall = raw()
-        return wall, time.thread_time() - cpu
+        cpu = time.thread_time() - cpu
+        return wall, cpu, cpu
 
-    runners: dict[tuple[int, int] | str, tuple[Callable[[], tuple[float, float]], Callable, int]]
+    Runner = Callable[[], tuple[float, float, float]]
+    runners: dict[tuple[int, int] | str, tuple[Runner, Callable, int]]
     runners = {"raw": (raw_run, lambda: None, raw_frames)}
     for n in sizes:
         steps = max(bench_steps // n, 10)
@@ -97,11 +102,14 @@ def measure_vector(
             runners[(n, w)] = (run, close, n * steps)
     wall = dict.fromkeys(runners, math.inf)
     cpu = dict.fromkeys(runners, math.inf)
+    cores = dict.fromkeys(runners, 0.0)
     for run, _, _ in runners.values():  # warm-up
         run()
     for _ in range(rounds):
         for key, (run, _, _) in runners.items():
-            w, c = run()
+            w, c, p = run()
+            if w < wall[key]:
+                cores[key] = p / w
             wall[key], cpu[key] = min(wall[key], w), min(cpu[key], c)
     for _, close, _ in runners.values():
         close()
@@ -109,6 +117,7 @@ def measure_vector(
     return (
         {key: wall[key] * scale[key] for key in runners},
         {key: cpu[key] * scale[key] for key in runners},
+        cores,
     )
 
 

@@ -504,16 +504,9 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
         self._last_action = value
         self._theta_cmd = value * self.command_limit
 
-        terminated, truncated = False, False
         info = self._step_info(x, t, theta)
         info.update(reward_info)
-        if not on_beam:
-            terminated, info["termination"] = True, "ball_left_beam"
-        elif abs(x) > physics.params.sensed_travel:
-            terminated, info["termination"] = True, "ball_left_sensed_travel"
-        if warned:
-            truncated, info["truncation"] = True, "physics_warning"
-            info["physics_warnings"] = physics.warnings()
+        terminated, truncated = self._episode_end(info, x, on_beam, warned)
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, truncated, info
@@ -544,6 +537,15 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
         if self.sensor_kind != "ideal" and not self._track:
             self._add_sensor_faults(info)
         info.update(parts)
+        terminated, truncated = self._episode_end(info, x, on_beam, warned)
+        if self.render_mode == "human":
+            self.render()
+        return obs, total, terminated, truncated, info
+
+    def _episode_end(
+        self, info: dict[str, Any], x: float, on_beam: bool, warned: bool
+    ) -> tuple[bool, bool]:
+        """(terminated, truncated), saying why in ``info``."""
         terminated, truncated = False, False
         if not on_beam:
             terminated, info["termination"] = True, "ball_left_beam"
@@ -552,9 +554,7 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
         if warned:
             truncated, info["truncation"] = True, "physics_warning"
             info["physics_warnings"] = self.physics.warnings()
-        if self.render_mode == "human":
-            self.render()
-        return obs, total, terminated, truncated, info
+        return terminated, truncated
 
     def _apply_forces(self) -> None:
         # Rolling resistance: a force against the ball's motion along the beam, refreshed once

@@ -18,11 +18,14 @@ def test_measure_vector_gives_every_case() -> None:
         calls.append(1)
         return 1e-3
 
-    times, cpu = perf_vector.measure_vector(20, raw, 10, sizes=(1, 4), workers=(1, 2), rounds=1)
+    times, cpu, cores = perf_vector.measure_vector(
+        20, raw, 10, sizes=(1, 4), workers=(1, 2), rounds=1
+    )
     assert set(times) == set(cpu) == {"raw", (1, 1), (1, 2), (4, 1), (4, 2)}
     assert times["raw"] == pytest.approx(100.0)  # 1 ms for 10 frames
     assert all(value > 0 for value in times.values()) and len(calls) == 2
     assert all(value > 0 for key, value in cpu.items() if key != "raw")  # the benches' steps
+    assert all(cores[key] > 0 for key in cpu if key != "raw")
 
 
 def test_measure_training_runs_ballbeam_train_and_reads_its_rate(
