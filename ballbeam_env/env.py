@@ -451,6 +451,10 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
 
     def checked_action(self, action: object) -> float:
         """The action as a float in [-1, 1] (clipped and counted); ValueError for a bad one."""
+        if type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind == "f":
+            value = float(action[0])  # the common case, fast (float32 widens exactly)
+            if math.isfinite(value):
+                return self._clip(value)
         a = real_array("action", action, _ACTION)
         if a.shape not in ((1,), ()):
             raise ValueError(f"action has shape {a.shape}; expected (1,) (or a scalar)")
