@@ -397,7 +397,14 @@ class SensorPair:
     def _adc_windows_into(self, t: float, x: float, out: NDArray[np.uint8]) -> NDArray[np.uint8]:
         """:meth:`adc_windows` into the environment's own buffer ``out`` (known to be a
         C-contiguous (2, samples_per_window) uint8 array: not checked again), t a float."""
-        self._record(t, x)
+        n = self._n_hist
+        if t > self._last_t and n < self._hist_t.size and abs(x) <= self._end_stop_m:
+            self._hist_t[n] = t  # _record's common case: a later time, room left, x valid
+            self._hist_x[n] = x
+            self._n_hist = n + 1
+            self._last_t = t
+        else:
+            self._record(t, x)
         self._fill(out.reshape(-1), t, self._runs)
         return out
 
