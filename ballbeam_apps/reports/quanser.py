@@ -265,7 +265,7 @@ def staged_section(seed: int) -> str:
         '"state": the true state fed back (Eq. 3.27; MuJoCo ``obs_mode="state"``); '
         '"observer": the paper\'s §5.1 observer on the position reading. '
         "Specs (§5.2–5.3): overshoot < 10 %, settling < 4 s."
-        f" Bench runs: episode seed {seed}.",
+        f" Bench runs: reset seed {seed}.",
         "",
         "| plant | place, state | place, observer | lqr, state | lqr, observer |",
         "|---|---|---|---|---|",
