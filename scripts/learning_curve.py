@@ -20,8 +20,7 @@ from pathlib import Path
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 from ballbeam_apps.files import atomic_write  # noqa: E402
-from ballbeam_apps.training.evaluation import EVAL_CASES, evaluate_cases  # noqa: E402
-from controllers import make_controller  # noqa: E402
+from ballbeam_apps.training.evaluation import EVAL_CASES, reference_scores  # noqa: E402
 
 SCENARIOS = tuple(case.name for case in EVAL_CASES)
 BASELINES = ("pd", "lqr_fast")
@@ -42,11 +41,10 @@ def read_eval_csv(run_dir: Path) -> list[dict[str, float]]:
 
 def baseline_errors() -> dict[str, dict[str, float]]:
     """Mean |e| in mm of each baseline controller on the evaluation's nominal cases."""
-    out = {}
-    for name in BASELINES:
-        results = evaluate_cases(lambda env, n=name: make_controller(n, env), EVAL_CASES)
-        out[name] = {r.scenario: 1e3 * r.mean_abs_error for r in results}
-    return out
+    return {
+        name: {k: 1e3 * v for k, v in reference_scores(EVAL_CASES, controller=name).items()}
+        for name in BASELINES
+    }
 
 
 def plot(

@@ -224,11 +224,13 @@ def evaluate_cases(
 def reference_scores(
     cases: Sequence[EvalCase],
     progress: Callable[[int, int, EvalCase | None], None] | None = None,
+    controller: str = "pd",
 ) -> dict[str, float]:
-    """The PD's mean |x − x_ref| on the cases: the yardstick of the evaluation score."""
+    """A registered controller's mean |x − x_ref| on the cases, m; the PD's (the default) is
+    the yardstick of the evaluation score."""
     from controllers import make_controller
 
-    results = evaluate_cases(lambda env: make_controller("pd", env), cases, progress)
+    results = evaluate_cases(lambda env: make_controller(controller, env), cases, progress)
     return {r.scenario: r.mean_abs_error for r in results}
 
 
