@@ -1,10 +1,11 @@
 """A controller for an env from a spec string: a registered name or a policy file.
 
 The benchmark and training's evaluation name controllers the same way: ``"pd"``, ``"lqr"``,
-``"ppo"`` (the shipped policy) ... as registered in :mod:`controllers`, or the path of a policy
-checkpoint (``runs/x/best/best_model.zip``), loaded by the policy-loading controller
-(``"ppo"``). A learned policy also decides the observation it sees: its card's ``obs_mode``
-(:func:`controller_env_overrides`); everything else about the env is the caller's.
+``"ppo"``, ``"ppo_residual"`` (the shipped policies) ... as registered in :mod:`controllers`,
+or the path of a policy checkpoint (``runs/x/best/best_model.zip``), loaded by the
+policy-loading controller (``"ppo"``). A learned policy also decides the observation it
+sees: its card's ``obs_mode`` (:func:`controller_env_overrides`); everything else about the
+env is the caller's.
 """
 
 from __future__ import annotations
@@ -82,13 +83,14 @@ def build_controller(spec: str, env: Any) -> Any:
 
 
 def policy_file(spec: str) -> Path | None:
-    """The policy file a controller loads: the shipped one for ``"ppo"``, ``spec`` for a path."""
+    """The policy file a controller loads: the shipped one for ``"ppo"`` and
+    ``"ppo_residual"``, ``spec`` for a path."""
     if is_policy_path(spec):
         return Path(spec)
-    if spec == "ppo":
-        from controllers.ppo import default_policy_path
+    from controllers.ppo import SHIPPED_POLICIES, default_policy_path
 
-        return default_policy_path()
+    if spec in SHIPPED_POLICIES:
+        return default_policy_path(spec)
     return None
 
 

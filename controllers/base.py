@@ -130,7 +130,8 @@ def make_controller(name: str, env: Any, **kwargs: Any) -> Controller:
     ----------
     name : str
         ``"pd"`` (the firmware of Côrte Real (2021)), ``"place"``, ``"lqr"`` (the designs of
-        Nascimento (2021) on the bench), ``"ppo"`` (the shipped policy), or a path to a policy
+        Nascimento (2021) on the bench), ``"ppo"`` (the shipped plain policy), ``"ppo_residual"``
+        (the shipped residual on ``lqr_fast``), or a path to a policy
         file (:func:`is_policy_path`), loaded by ``"ppo"``, or ``"c:DIR"``, the C controller
         exported into DIR (``ballbeam export-c``, :mod:`controllers.c_library`);
         :func:`available_controllers` lists the names.

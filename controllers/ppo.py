@@ -1,6 +1,8 @@
 """Learned controllers: a stable-baselines3 policy (PPO, RecurrentPPO, SAC) on ``BallBeam-v0``.
 
-``make_controller("ppo", env)`` loads the policy shipped in ``controllers/policies/``; a path
+``make_controller("ppo", env)`` loads the plain policy shipped in ``controllers/policies/`` (a
+network from the observation history to the action, nothing classical inside);
+``make_controller("ppo_residual", env)`` the shipped residual (±1° on ``lqr_fast``). A path
 (``make_controller("runs/x/best/best_model.zip", env)`` or ``make_controller("ppo", env,
 path=...)``) loads any checkpoint written by training (``ballbeam train``).
 
@@ -45,6 +47,7 @@ from controllers.numpy_policy import NumpyActor
 __all__ = [
     "DEFAULT_POLICY",
     "POLICY_FORMAT",
+    "SHIPPED_POLICIES",
     "LearnedController",
     "ObsLayout",
     "ObservationHistory",
@@ -56,8 +59,11 @@ __all__ = [
 
 POLICY_FORMAT = "ballbeam-policy/1"
 """Version tag of the JSON policy card; a card with another tag is refused."""
-DEFAULT_POLICY = "ppo_ballbeam.zip"
-"""File name of the shipped policy in ``controllers/policies/``."""
+SHIPPED_POLICIES: dict[str, str] = {"ppo": "ppo.zip", "ppo_residual": "ppo_residual.zip"}
+"""The shipped policies in ``controllers/policies/``, by controller name: ``ppo`` the plain
+policy, ``ppo_residual`` the residual on ``lqr_fast`` (each with its card beside it)."""
+DEFAULT_POLICY = SHIPPED_POLICIES["ppo"]
+"""File name of the shipped policy ``make_controller("ppo", env)`` loads."""
 ALGORITHMS = ("ppo", "ppo_lstm", "sac")
 BACKENDS = ("numpy", "torch")
 """How a PPO policy computes its action: in NumPy (default) or through stable-baselines3."""
@@ -227,9 +233,11 @@ class ObservationHistory:
         return buffer.reshape(-1).copy()
 
 
-def default_policy_path() -> Path:
-    """Path of the shipped policy (inside the installed ``controllers`` package)."""
-    return Path(str(resources.files("controllers") / "policies" / DEFAULT_POLICY))
+def default_policy_path(name: str = "ppo") -> Path:
+    """Path of the shipped policy ``name`` (:data:`SHIPPED_POLICIES`), inside the installed
+    ``controllers`` package."""
+    file = SHIPPED_POLICIES[choice("name", name, tuple(SHIPPED_POLICIES))]
+    return Path(str(resources.files("controllers") / "policies" / file))
 
 
 def card_path(model_path: str | Path) -> Path:
@@ -482,3 +490,12 @@ def _normalizer(
 @register_controller("ppo")
 def _make_ppo(env: Any, path: str | Path | None = None, **kwargs: Any) -> LearnedController:
     return LearnedController(env, path=path, **kwargs)
+
+
+@register_controller("ppo_residual")
+def _make_ppo_residual(
+    env: Any, path: str | Path | None = None, **kwargs: Any
+) -> LearnedController:
+    ctrl = LearnedController(env, path=path or default_policy_path("ppo_residual"), **kwargs)
+    ctrl.name = "ppo_residual"
+    return ctrl

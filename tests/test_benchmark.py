@@ -415,7 +415,9 @@ def test_missing_ppo_policy_fails_early_saying_how_to_make_it(
     import controllers.ppo
 
     _no_simulation(monkeypatch)
-    monkeypatch.setattr(controllers.ppo, "default_policy_path", lambda: tmp_path / "none.zip")
+    monkeypatch.setattr(
+        controllers.ppo, "default_policy_path", lambda name="ppo": tmp_path / "none.zip"
+    )
     with pytest.raises(BenchmarkError, match="ballbeam train --export") as info:
         benchmark.run_benchmark(_tiny(tmp_path / "out", controllers=("pd", "ppo")))
     assert "--controllers pd" in str(info.value)

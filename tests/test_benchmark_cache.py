@@ -225,7 +225,7 @@ def test_the_code_hash_covers_every_source_of_a_recording() -> None:
         for p in ctl_root.rglob("*")
         if p.is_file() and "__pycache__" not in p.parts
     }
-    assert "controllers/policies/ppo_ballbeam.zip" in ctl_files
+    assert {"controllers/policies/ppo.zip", "controllers/policies/ppo_residual.zip"} <= ctl_files
     assert ctl_files <= names
     assert set(benchmark_cache.RECORDING_SOURCES) <= names
     assert not {f"ballbeam_apps/benchmark/{m}" for m in NOT_HASHED} & names
@@ -248,7 +248,8 @@ HASHED = (
     ("ballbeam_env", "rendering/frames.py"),
     ("ballbeam_env", "env.py"),
     ("ballbeam_env/assets", "ballbeam.xml"),
-    ("controllers", "policies/ppo_ballbeam.zip"),
+    ("controllers", "policies/ppo.zip"),
+    ("controllers", "policies/ppo_residual.zip"),
     ("controllers", "firmware/pd.py"),
     ("ballbeam_apps", "benchmark/episodes.py"),
     ("ballbeam_apps", "controller_specs.py"),

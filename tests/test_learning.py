@@ -22,6 +22,7 @@ from ballbeam_env.env import Randomization
 from ballbeam_env.rollout import run_episode
 from controllers import make_controller
 from controllers.ppo import (
+    SHIPPED_POLICIES,
     LearnedController,
     ObservationHistory,
     ObsLayout,
@@ -51,7 +52,7 @@ def shipped(tmp_path_factory: pytest.TempPathFactory) -> Path:
 # --- hyperparameters -----------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("algo", ["ppo", "ppo_lstm", "sac"])
+@pytest.mark.parametrize("algo", ["ppo", "ppo_residual", "ppo_lstm", "sac"])
 def test_hyperparams_are_installed_and_keyed_by_env_id(algo: str) -> None:
     hp = training.load_hyperparams(algo)
     assert hp["env_kwargs"]["randomize"] is True
@@ -108,6 +109,31 @@ def test_smoke_training_writes_checkpoint_and_resumes(
     action = ctrl.act(obs, info)
     assert action.shape == (1,) and np.isfinite(action).all()
     e.close()
+
+
+def test_the_plain_configuration_trains_bit_for_bit_again(tmp_path: Path) -> None:
+    """The shipped `ppo`'s claim in small: its configuration on the native vector env, run
+    twice with one RNG seed, gives the same weights to the bit, on one worker thread or two
+    (the threads step disjoint benches, so their order cannot matter)."""
+    from controllers.numpy_policy import read_state_dict
+
+    def train(name: str, workers: int, seed: int = 7) -> dict[str, np.ndarray]:
+        args = [
+            "--config", "ppo", "--seed", str(seed), "--log-dir", str(tmp_path), "--run-name", name,
+            "--no-eval", "--no-progress", "--timesteps", "2048", "--workers", str(workers),
+            "--set", "n_envs=8", "n_steps=128", "batch_size=256", "n_epochs=2", "-v", "0",
+        ]  # fmt: skip
+        assert training.main(args) == 0
+        return read_state_dict(tmp_path / name / "final" / "final_model.zip")
+
+    first, again, two_threads = train("a", 1), train("b", 1), train("c", 2)
+    assert set(first) == set(again) == set(two_threads)
+    for key in first:
+        np.testing.assert_array_equal(first[key], again[key], err_msg=key)
+        np.testing.assert_array_equal(first[key], two_threads[key], err_msg=key)
+    # The RNG seed does reach the weights (the equality above is not that of constants).
+    other = train("d", 1, seed=8)
+    assert any(not np.array_equal(first[k], other[k]) for k in first)
 
 
 def test_resume_without_checkpoint_names_the_folder(tmp_path: Path) -> None:
@@ -201,17 +227,41 @@ def test_mixed_reference_draws_each_kind_within_the_travel() -> None:
     assert len(kinds) == 3, kinds
 
 
+def test_an_unknown_config_lists_the_installed_ones() -> None:
+    with pytest.raises(FileNotFoundError, match="config='nope'.*ppo, ppo_lstm, ppo_residual"):
+        training.load_hyperparams("nope")
+
+
 # --- the shipped policy --------------------------------------------------------------------
 
 
-def test_shipped_policy_is_small_and_documented() -> None:
-    path = default_policy_path()
+@pytest.mark.parametrize("name", sorted(SHIPPED_POLICIES))
+def test_shipped_policy_is_small_and_documented(name: str) -> None:
+    path = default_policy_path(name)
     card = load_policy_card(path)
     size = path.stat().st_size + path.with_suffix(".json").stat().st_size
     assert size < 1_000_000
     for key in ("training_command", "seed", "num_timesteps", "wall_time_s", "versions"):
         assert key in card, key
     assert card["evaluation"]["ppo"]["square"]["lost"] is False
+    # `ppo` is a plain network, `ppo_residual` a correction on lqr_fast.
+    assert card["layout"]["base"] == {"ppo": None, "ppo_residual": "lqr_fast"}[name]
+
+
+def test_plain_policy_has_nothing_classical_inside(env: gym.Env) -> None:
+    """What runs at deployment for `ppo`: the frame stack, the frozen normalisation and the
+    network; no base controller, and its actions are the network's alone."""
+    ctrl = make_controller("ppo", env)
+    assert ctrl.layout.base is None and ctrl.base is None
+    assert ctrl.layout.residual_scale == 0.0
+    residual = make_controller("ppo_residual", env)
+    assert residual.name == "ppo_residual" and residual.layout.base == "lqr_fast"
+    assert residual.base is not None
+
+
+def test_unknown_shipped_policy_is_refused() -> None:
+    with pytest.raises(ValueError, match="name='ppo_big'.*'ppo', 'ppo_residual'"):
+        default_policy_path("ppo_big")
 
 
 class _Recorder:
@@ -281,22 +331,23 @@ def test_memory_is_cleared_by_reset() -> None:
     np.testing.assert_array_equal(again, first)
 
 
-def test_shipped_policy_keeps_the_ball_for_10_s_of_the_square_test() -> None:
+@pytest.mark.parametrize("name", sorted(SHIPPED_POLICIES))
+def test_shipped_policy_keeps_the_ball_for_10_s_of_the_square_test(name: str) -> None:
     result = training.evaluate_controller(
-        make_controller_rebinding(), training.EvalCase("square", "square", 1, seconds=10.0)
+        make_controller_rebinding(name), training.EvalCase("square", "square", 1, seconds=10.0)
     )
     assert not result.lost
     assert result.seconds == pytest.approx(10.0)
     assert result.mean_abs_error < 0.1
 
 
-def test_shipped_policy_lands_the_square_steps_within_the_target() -> None:
+def test_residual_policy_lands_the_square_steps_within_the_target() -> None:
     """The target on the square test of Côrte Real (2021) (reset seed 1, the evaluation's): the
     first three 350 mm steps (at 10, 20 and 30 s) settle within 2 % in 1.5 s (measured 1.30,
     1.32 and 1.42 s; all five: 1.29-1.42 s) and over the 35 s the mean |e| is at least 25 %
     below the PD's."""
     scenario = training.EvalCase("square", "square", 1, seconds=35.0)
-    ppo = training.evaluate_controller(make_controller_rebinding(), scenario)
+    ppo = training.evaluate_controller(make_controller_rebinding("ppo_residual"), scenario)
     pd = training.evaluate_controller(
         evaluation.Rebinding(lambda e: make_controller("pd", e)), scenario
     )
@@ -308,8 +359,8 @@ def test_shipped_policy_lands_the_square_steps_within_the_target() -> None:
     assert ppo.mean_abs_error <= 0.75 * pd.mean_abs_error
 
 
-def make_controller_rebinding() -> evaluation.Rebinding:
-    return evaluation.Rebinding(lambda e: make_controller("ppo", e))
+def make_controller_rebinding(name: str) -> evaluation.Rebinding:
+    return evaluation.Rebinding(lambda e: make_controller(name, e))
 
 
 def test_controller_accepts_path_keyword(env: gym.Env, shipped: Path) -> None:

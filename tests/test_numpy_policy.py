@@ -18,18 +18,20 @@ import ballbeam_env  # noqa: F401
 from ballbeam_env.rollout import run_episode
 from controllers import make_controller
 from controllers.numpy_policy import NumpyActor, read_state_dict
-from controllers.ppo import default_policy_path
+from controllers.ppo import SHIPPED_POLICIES, default_policy_path
 
 SHIPPED = default_policy_path()
 
 
-def test_actions_equal_torchs_within_float32_rounding() -> None:
+@pytest.mark.parametrize("name", sorted(SHIPPED_POLICIES))
+def test_actions_equal_torchs_within_float32_rounding(name: str) -> None:
     pytest.importorskip("stable_baselines3")  # the reference: only with the training extra
     import torch
     from stable_baselines3 import PPO
 
-    model = PPO.load(str(SHIPPED), device="cpu", custom_objects={"lr_schedule": lambda _: 0.0})
-    actor = NumpyActor(SHIPPED)
+    path = default_policy_path(name)
+    model = PPO.load(str(path), device="cpu", custom_objects={"lr_schedule": lambda _: 0.0})
+    actor = NumpyActor(path)
     # Inputs as normalised observations are, and beyond their clip.
     x = np.random.default_rng(0).normal(0.0, 3.0, size=(2000, actor.input_size)).astype(np.float32)
     with torch.inference_mode():

@@ -158,16 +158,17 @@ def _validate(config: BenchmarkConfig) -> None:
             )
     registry = registered_controllers()
     for spec in config.controllers:
-        if spec == "ppo" and "ppo" in registry:
+        if spec in ("ppo", "ppo_residual") and spec in registry:
             policy = policy_file(spec)
             if policy is not None and not policy.is_file():
-                others = [c for c in config.controllers if c != "ppo"] or ["pd"]
+                others = [c for c in config.controllers if c != spec] or ["pd"]
+                config_name = "" if spec == "ppo" else f" --config {spec}"
                 raise BenchmarkError(
-                    f"--controllers: 'ppo' loads the shipped policy {str(policy)!r}, which does "
-                    "not exist yet. Make it with `ballbeam train --export "
-                    "controllers/policies/ppo_ballbeam.zip` (it writes the .zip and its "
+                    f"--controllers: {spec!r} loads the shipped policy {str(policy)!r}, which "
+                    f"does not exist yet. Make it with `ballbeam train{config_name} --export "
+                    f"controllers/policies/{policy.name}` (it writes the .zip and its "
                     "card), or give a checkpoint by path (e.g. --controllers "
-                    "pd,runs/ppo/best/best_model.zip), or run without PPO: "
+                    "pd,runs/ppo/best/best_model.zip), or run without it: "
                     f"`ballbeam bench --controllers {','.join(others)}`"
                 )
         if is_policy_path(spec):

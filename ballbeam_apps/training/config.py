@@ -55,7 +55,8 @@ def load_hyperparams(
     Parameters
     ----------
     algo : str
-        ``"ppo"``, ``"ppo_lstm"`` or ``"sac"``.
+        The file's name: ``"ppo"`` (the plain policy), ``"ppo_residual"``, ``"ppo_lstm"`` or
+        ``"sac"`` (``ballbeam train --config``, by default its ``--algo``).
     env_id : str
         The key in the file (a ``module:`` prefix is ignored).
     path : str or Path, optional
@@ -76,7 +77,17 @@ def load_hyperparams(
             resource = resources.files(HYPERPARAMS_PACKAGE).joinpath(f"{algo}.yml")
             text = resource.read_text(encoding="utf-8")
             source = f"{HYPERPARAMS_PACKAGE}/{algo}.yml"
-        except (ModuleNotFoundError, FileNotFoundError) as exc:
+        except FileNotFoundError as exc:
+            names = sorted(
+                f.name[: -len(".yml")]
+                for f in resources.files(HYPERPARAMS_PACKAGE).iterdir()
+                if f.name.endswith(".yml")
+            )
+            raise FileNotFoundError(
+                f"config={algo!r}: no {HYPERPARAMS_PACKAGE}/{algo}.yml; allowed values: "
+                f"{', '.join(names)}"
+            ) from exc
+        except ModuleNotFoundError as exc:
             raise FileNotFoundError(
                 f"hyperparameters {HYPERPARAMS_PACKAGE}/{algo}.yml are not installed ({exc}); "
                 "pass --hyperparams train/hyperparams from a checkout"

@@ -64,8 +64,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--hyperparams",
         default=None,
-        help="a yml file or a folder with {algo}.yml (default: the installed "
+        help="a yml file or a folder with {config}.yml (default: the installed "
         "ballbeam_apps.training.hyperparams)",
+    )
+    p.add_argument(
+        "--config",
+        default=None,
+        metavar="NAME",
+        help="which {NAME}.yml: ppo (the plain policy), ppo_residual (the residual on "
+        "lqr_fast), ppo_lstm, sac (default: the --algo's name)",
     )
     p.add_argument(
         "--set",
@@ -97,7 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=int, default=1, help="RNG seed of the run")
     p.add_argument("--log-dir", default="runs", help="parent folder of the run directory")
-    p.add_argument("--run-name", default=None, help="default: {algo}_seed{seed}")
+    p.add_argument("--run-name", default=None, help="default: {config}_seed{seed}")
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
     p.add_argument(
         "--eval-freq",
@@ -134,7 +141,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _hyperparams(args: argparse.Namespace) -> dict[str, Any]:
     """The yml block, ``--set`` overrides, then the options that name a hyperparameter."""
-    hp = merge(load_hyperparams(args.algo, args.env, args.hyperparams), parse_overrides(args.set))
+    config = args.config or args.algo
+    hp = merge(load_hyperparams(config, args.env, args.hyperparams), parse_overrides(args.set))
     for option, key in (
         ("timesteps", "n_timesteps"),
         ("n_envs", "n_envs"),
@@ -283,7 +291,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     hp = _hyperparams(args)
     n_timesteps = int(float(hp.get("n_timesteps", 1e6)))
-    run_dir = Path(args.log_dir) / (args.run_name or f"{args.algo}_seed{args.seed}")
+    run_dir = Path(args.log_dir) / (args.run_name or f"{args.config or args.algo}_seed{args.seed}")
     run = _run_settings(args, hp, run_dir)
     checkpoint, previous_wall = _resume_point(args, run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
