@@ -6,7 +6,8 @@ to the last bit; in binary32 (the AVR's arithmetic) the rounding changes an acti
 1e-4 (1/25 of a Timer1 tick) on more than 92 % of the frames (measured: 94-95 %); on the
 others a threshold flipped (the dead-band compensator's push, one dead band, 0.0225). The
 benchmark scores the binary32 build with the AVR's capacities, the code that is flashed. The
-AVR builds are measured with avr-size and simavr.
+AVR builds are measured with avr-size and simavr. Learned policies:
+``tests/test_export_c_policy.py``.
 """
 
 from __future__ import annotations
@@ -24,11 +25,9 @@ import pytest
 
 import ballbeam_env  # noqa: F401
 from ballbeam_apps.export_c import export_c
-from ballbeam_apps.export_c.params_mlp import MLPSpec
 from ballbeam_env.rollout import run_episode
 from controllers import make_controller
 from controllers.base import is_policy_path
-from controllers.ppo import LearnedController, ObsLayout
 
 FLASH_BUDGET = 32256  # bytes: the Uno's flash less its bootloader
 RAM_BUDGET = 1536  # bytes of .data + .bss: 2 KB less room for the stack
@@ -192,105 +191,6 @@ def test_c_controller_needs_a_built_library(tmp_path):
     with pytest.raises(FileNotFoundError, match="make -C"):
         make_controller(f"c:{tmp_path / 'x'}", env)
     env.close()
-
-
-# --- learned policies: the fixed-point network ----------------------------------------------
-
-
-def _random_spec(sizes: tuple[int, ...], input_bits: int) -> MLPSpec:
-    """A plain tanh network on 16 stacked sensor observations, VecNormalize-like statistics."""
-    rng = np.random.default_rng(1)
-    n_stack, k = 16, 6
-    layers, n_in = [], n_stack * k
-    for n_out in sizes:
-        w = rng.normal(0.0, 1.0 / np.sqrt(n_in), (n_out, n_in)).astype(np.float32)
-        layers.append((w, rng.normal(0.0, 0.1, n_out).astype(np.float32)))
-        n_in = n_out
-    head = (rng.normal(0.0, 1.0 / np.sqrt(n_in), (1, n_in)).astype(np.float32), np.zeros(1))
-    mean = np.tile([0.26, 0.26, 0.0, 1.0, 0.0, 0.0], n_stack)
-    std = np.tile([0.07, 0.07, 0.1, 1e-2, 0.1, 0.2], n_stack)
-    return MLPSpec(layers, head, "Tanh", n_stack, k, mean, 1.0 / std, 10.0, input_bits=input_bits)
-
-
-class _SpecModel:
-    """The spec's network in float (the reference the C is compared with)."""
-
-    def __init__(self, spec: MLPSpec) -> None:
-        self.spec = spec
-
-    def predict(self, x: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
-        h = np.asarray(x, dtype=np.float32)
-        for w, b in self.spec.layers:
-            h = np.tanh(h @ w.T + b)
-        return np.clip(h @ self.spec.head[0].T + self.spec.head[1], -1.0, 1.0), None
-
-
-@pytest.mark.parametrize(("input_bits", "tolerance"), [(16, 0.02), (8, 0.08)])
-def test_plain_mlp_matches_its_float_network(input_bits, tolerance, tmp_path, episode):
-    """A random plain MLP drops in: the C (history, normalisation, int8 weights) against the
-    same network in float over an episode's observations. Measured worst |Δa|: 0.015 with
-    int16 inputs (int8 weights, Q7 activations, the tanh table's 1/128 steps), 0.062 with
-    int8 inputs (steps of 0.079 of a standard deviation)."""
-    _tools()
-    spec = _random_spec((32, 32), input_bits)
-    folder = export_c(spec, tmp_path / "mlp")
-    subprocess.run(["make", "-C", str(folder), "host"], check=True, capture_output=True)
-    env = gym.make("BallBeam-v0", reference="square")
-    layout = ObsLayout("sensor", 6, spec.n_stack, append_action=False)
-    variance = (1.0 / spec.scale) ** 2 - 1e-8
-    norm = {"norm_obs": True, "obs_mean": spec.mean.tolist(), "obs_var": variance.tolist(),
-            "clip_obs": spec.clip, "epsilon": 1e-8}  # fmt: skip
-    reference = LearnedController.from_model(_SpecModel(spec), "sac", layout, norm)
-    ctrl = make_controller(f"c:{folder}", env)
-    reference.reset()
-    ctrl.reset()
-    diff = [
-        float(ctrl.act(o, {"x_ref": r})[0]) - float(reference.act(o, {"x_ref": r})[0])
-        for o, r, _ in episode
-    ]
-    env.close()
-    assert np.max(np.abs(diff)) <= tolerance
-
-
-def test_shipped_residual_policy_network_within_its_quantisation(tmp_path):
-    """The shipped policy (lqr_fast + 0.05 MLP): with the LQR in binary64 (exact) the
-    fixed-point network moves the action by < 1e-3 (0.02 of the network's own range)."""
-    _tools()
-    folder = export_c("ppo", tmp_path / "ppo")
-    subprocess.run(
-        ["make", "-C", str(folder), "host", "REAL=double"], check=True, capture_output=True
-    )
-    env = gym.make("BallBeam-v0", reference="square")
-    python, c = make_controller("ppo", env), make_controller(f"c:{folder}", env)
-    frames: list[tuple[np.ndarray, float, float]] = []
-
-    def act(obs: np.ndarray, info: dict) -> np.ndarray:
-        action = python.act(obs, info)
-        frames.append((np.array(obs, dtype=np.float32), float(info["x_ref"]), float(action[0])))
-        return action
-
-    python.reset()
-    run_episode(env, act, seed=0)
-    c.reset()
-    diff = np.array([float(c.act(o, {"x_ref": r})[0]) - a for o, r, a in frames])
-    env.close()
-    assert len(frames) == 1500
-    assert np.max(np.abs(diff)) <= 1e-3
-
-
-@pytest.mark.parametrize("input_bits", [16, 8])
-def test_plain_mlp_fits_the_uno(tmp_path, input_bits):
-    """A plain policy of 96 inputs and 2 x 32 tanh in the firmware: flash, RAM and the cycle
-    budget, and the AVR's assembly dot products compute what the host's C does."""
-    _tools()
-    folder = export_c(_random_spec((32, 32), input_bits), tmp_path / "mlp")
-    subprocess.run(["make", "-C", str(folder), "avr"], check=True, capture_output=True)
-    size = _avr_size(folder / "build" / "controller.elf")
-    assert size[".text"] + size[".data"] <= FLASH_BUDGET
-    assert size[".data"] + size[".bss"] <= RAM_BUDGET
-    worst, _, actions = _simavr(folder)
-    assert worst <= CYCLE_BUDGET
-    _avr_equals_host(folder, tmp_path, actions)
 
 
 def test_command_line_writes_the_folder(tmp_path):

@@ -25,16 +25,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--controller",
         required=True,
-        help="lqr_fast (or lqr_bench, lqr), ppo, or a PPO policy file (.zip with its card)",
+        help="lqr_fast (or lqr_bench, lqr), ppo (a plain policy), or a plain PPO policy file "
+        "(.zip with its card)",
     )
     parser.add_argument("--out", required=True, help="the folder to write")
     parser.add_argument(
-        "--input-bits",
-        type=int,
-        choices=(16, 8),
-        default=16,
-        help="a policy network's first-layer inputs: int16 (default) or int8 (half the "
-        "multiplies; steps of clip/127 of a standard deviation)",
+        "--over-budget",
+        action="store_true",
+        help="write a residual policy (lqr_fast and a network) too: it does not fit the "
+        "ATmega328P's cycles and RAM, but its host library runs (c:DIR)",
     )
     parser.add_argument(
         "--env-kwargs",
@@ -55,7 +54,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not isinstance(env_kwargs, dict):
         raise SystemExit("ballbeam export-c: --env-kwargs must be a JSON object")
     try:
-        out = export_c(args.controller, args.out, env_kwargs, input_bits=args.input_bits)
+        out = export_c(args.controller, args.out, env_kwargs, over_budget=args.over_budget)
     except ValueError as exc:
         raise SystemExit(str(exc)) from exc
     print(f"wrote {out}: make -C {out} host (the controller step), make -C {out} avr (firmware)")

@@ -27,7 +27,7 @@ from ballbeam_apps.export_c.params_lqr import (
     c_number,
     lqr_definitions,
 )
-from ballbeam_apps.export_c.params_mlp import MLPSpec, mlp_definitions
+from ballbeam_apps.export_c.params_mlp import MLPSpec, mlp_definitions, residual_budget
 from ballbeam_apps.files import atomic_write
 from ballbeam_env.rollout import run_episode
 from ballbeam_env.sensors import firmware as fwsensors
@@ -57,13 +57,11 @@ TEMPLATES: tuple[str, ...] = (
 """The files copied as they are from the package's ``templates/``."""
 
 
-def _parts(ctrl: Any) -> tuple[BenchStateFeedback | None, LearnedController | MLPSpec | None]:
+def _parts(
+    ctrl: Any, over_budget: bool = False
+) -> tuple[BenchStateFeedback | None, LearnedController | None]:
     if isinstance(ctrl, BenchStateFeedback):
         return ctrl, None
-    if isinstance(ctrl, MLPSpec):
-        if ctrl.residual_scale > 0:
-            raise ValueError("export-c: a residual MLPSpec needs its base; export the policy")
-        return None, ctrl
     if isinstance(ctrl, LearnedController):
         base = ctrl.base
         if base is not None and not isinstance(base, BenchStateFeedback):
@@ -71,11 +69,17 @@ def _parts(ctrl: Any) -> tuple[BenchStateFeedback | None, LearnedController | ML
                 f"export-c: a residual policy on {ctrl.layout.base!r} is not supported; its "
                 "base must be one of the LQR state feedbacks (lqr_fast, lqr_bench)"
             )
+        if base is not None and not over_budget:
+            raise ValueError(
+                f"export-c: policy {str(ctrl.path)!r} does not fit the ATmega328P: "
+                f"{residual_budget(MLPSpec.from_policy(ctrl))} (or pass --over-budget for "
+                "the host library and a firmware that does not fit)"
+            )
         return base, ctrl
     raise ValueError(
         f"export-c: controller {getattr(ctrl, 'name', type(ctrl).__name__)!r} is not supported; "
-        "allowed: the LQR state feedback (lqr_fast, lqr_bench, lqr) and PPO MLP policies "
-        "(plain or residual on an LQR)"
+        "allowed: the LQR state feedback (lqr_fast, lqr_bench, lqr) and plain PPO MLP "
+        "policies (`ppo` or a policy file)"
     )
 
 
@@ -113,9 +117,9 @@ def firmware_definitions(env: Any) -> list[str]:
     ]
 
 
-def params_header(ctrl: Any, env: Any, input_bits: int = 16) -> tuple[str, dict[str, Any]]:
+def params_header(ctrl: Any, env: Any, over_budget: bool = False) -> tuple[str, dict[str, Any]]:
     """``ctl_params.h`` for ``ctrl`` built on ``env``, and what it holds (for the card)."""
-    lqr, policy = _parts(ctrl)
+    lqr, policy = _parts(ctrl, over_budget)
     macros = [
         f"#define CTL_OBS_DIM {int(env.unwrapped.observation_space.shape[0])}",
         *firmware_definitions(env),
@@ -130,7 +134,7 @@ def params_header(ctrl: Any, env: Any, input_bits: int = 16) -> tuple[str, dict[
     else:
         macros += ["#define CTL_HAS_LQR 0", "#define LQR_CLOCK 0"]
     if policy is not None:
-        m, a, mlp_info = mlp_definitions(policy, input_bits)
+        m, a, mlp_info = mlp_definitions(policy)
         macros += m
         arrays += a
         info["parts"].append("mlp")
@@ -175,37 +179,39 @@ def params_header(ctrl: Any, env: Any, input_bits: int = 16) -> tuple[str, dict[
 
 
 def export_c(
-    controller: str | MLPSpec,
+    controller: str,
     out: str | Path,
     env_kwargs: dict[str, Any] | None = None,
-    input_bits: int = 16,
+    over_budget: bool = False,
 ) -> Path:
     """Write ``controller`` (a name or policy path) as C into ``out``; returns ``out``.
 
     Parameters
     ----------
-    controller : str or MLPSpec
-        ``"lqr_fast"`` (or another LQR state feedback), ``"ppo"`` or a PPO policy file; or a
-        plain network as arrays (:class:`~ballbeam_apps.export_c.params_mlp.MLPSpec`).
+    controller : str
+        ``"lqr_fast"`` (or another LQR state feedback), or a name or file that
+        :func:`~controllers.make_controller` builds into a plain PPO MLP policy (``"ppo"``,
+        a policy ``.zip`` with its card).
     out : str or Path
         The folder to write (created; files of an earlier export are replaced).
     env_kwargs : dict, optional
         ``BallBeam-v0``'s keyword arguments the controller is built for (default: none, the
         UFPA bench with its sensor observation).
-    input_bits : {16, 8}
-        A policy network's first-layer inputs (:class:`~ballbeam_apps.export_c.params_mlp.
-        MLPSpec`); a spec given as ``controller`` has its own.
+    over_budget : bool
+        Write a residual policy (an LQR and a network) too, which does not fit the
+        ATmega328P: for its host library (the firmware builds, but over the Uno's budgets).
 
     Raises
     ------
     ValueError
-        For a controller the C port does not implement (the message says which part).
+        For a controller the C port does not implement (the message says which part), and
+        for a residual policy without ``over_budget`` (the message says what does not fit).
     """
     kwargs = dict(env_kwargs or {})
     env = gym.make("BallBeam-v0", **kwargs)
     try:
-        ctrl = controller if isinstance(controller, MLPSpec) else make_controller(controller, env)
-        header, info = params_header(ctrl, env, input_bits)
+        ctrl = make_controller(controller, env)
+        header, info = params_header(ctrl, env, over_budget)
     finally:
         env.close()
     out = Path(out)
@@ -215,12 +221,10 @@ def export_c(
         with resources.as_file(templates / name) as src:
             shutil.copyfile(src, out / name)
     _write(out / "ctl_params.h", header)
-    # A network given as arrays is timed on the frames lqr_fast sees (it has no episode).
-    recorded = "lqr_fast" if isinstance(controller, MLPSpec) else controller
-    _write(out / "cycles_obs.h", cycles_frames(recorded, kwargs))
+    _write(out / "cycles_obs.h", cycles_frames(controller, kwargs))
     card = {
         "format": CARD_FORMAT,
-        "controller": controller if isinstance(controller, str) else "mlp",
+        "controller": controller,
         "env_id": "BallBeam-v0",
         "env_kwargs": kwargs,
         "obs_mode": "sensor",
@@ -254,11 +258,15 @@ class _Recorder:
 
 def cycles_frames(controller: str, env_kwargs: dict[str, Any], frames: int = CYCLE_FRAMES) -> str:
     """``cycles_obs.h``: the first ``frames`` observations and references of an episode of the
-    Python controller on the square test (reset seed 0), in flash, for the cycle count."""
+    Python controller on the square test (reset seed 0; if it loses the ball first, the next
+    seed's episode continues the record), in flash, for the cycle count."""
     env = gym.make("BallBeam-v0", **{"reference": "square", **env_kwargs})
     try:
         recorder = _Recorder(make_controller(controller, env))
-        run_episode(env, recorder, seed=0, steps=frames)
+        seed = 0
+        while len(recorder.obs) < frames:  # a controller that loses the ball: the next seed
+            run_episode(env, recorder, seed=seed, steps=frames - len(recorder.obs))
+            seed += 1
     finally:
         env.close()
     obs, x_ref = recorder.obs, recorder.x_ref

@@ -1,21 +1,25 @@
-"""A PPO MLP policy's numbers as C: int8 weights in flash, fixed-point activations.
+"""A PPO MLP policy's numbers as C: int8 weights in flash, integer arithmetic throughout.
 
 The network is :class:`controllers.numpy_policy.NumpyActor`'s (tanh or ReLU hidden layers, a
 linear head clipped to the action space) with the observation history and the ``VecNormalize``
 statistics of :class:`controllers.ppo.LearnedController`. Software floats cost the AVR
-~100-150 cycles an operation, so the network runs in integers:
+~100-150 cycles an operation, so a step runs in integers but for the newest frame's
+quantisation and the head's output:
 
-- the history keeps each frame's values as int16 around a centre, per value of the frame
-  (``frame_q``), over the range that normalisation does not clip at any stack position;
-- normalisation is one fixed-point affine map per input, ``x = (q a + b) >> 12``, to int16 in
-  steps of clip/32767 of the normalised value (``(obs − mean) / std``, clipped to ±clip), or
-  to int8 in steps of clip/127 (``input_bits=8``: half the first layer's multiplies);
-- weights are int8 with one scale per row (symmetric, max |w| → 127); the first layer
-  multiplies the int16 inputs as two bytes (two 8 × 8 hardware multiplies), the others the
-  int8 activations (tanh → Q7, ReLU → steps of 8/127); sums are int32 (24 bits on the AVR);
-- each neuron's sum is scaled and biased in float (one multiply-add, the scale and bias
-  folded into the activation's units offline), then the activation is a table
-  over [−4, 4] (tanh, 1024 steps) or a rounding clamp (ReLU).
+- the history keeps each frame value as an int16 count, ``v = centre + q · step``, over the
+  range that normalisation does not clip at any stack position (``frame_q``);
+- normalisation is folded into the first layer: ``x = clip((v − mean) · scale, ±clip)`` is
+  affine in ``q`` between two bounds, so the C clamps each count to its position's bounds and
+  the first layer's weights and biases absorb the affine map (exact up to the rounding of the
+  bounds, half a count);
+- weights are int8 with one scale per row (symmetric, max |w| → 127), stored offset by 128
+  (unsigned) so the AVR's unsigned ``mul`` needs no sign handling; the offsets' cross terms are
+  one sum of the inputs per layer and a constant per row;
+- each neuron's sum becomes its table index in integers: ``((sum + c) >> shift) · m >> 16``
+  (the row's scale as a 16-bit multiplier ``m`` with its own ``shift``, 8-16 counts of the
+  shifted sum per table step), then tanh from a 1024-step table over [−4, 4] (Q7, offset to
+  unsigned), or ReLU as a clamp to int8 steps of 8/127;
+- the head's sum is scaled to the action in float (one multiply-add a step).
 
 :class:`MLPSpec` holds what is exported, from a policy (:meth:`MLPSpec.from_policy`) or from
 arrays (a test's random network).
@@ -23,6 +27,7 @@ arrays (a test's random network).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,16 +35,17 @@ import numpy as np
 
 from ballbeam_apps.export_c.params_lqr import c_array
 
-__all__ = ["MLPSpec", "mlp_definitions", "NORM_SHIFT", "TANH_RANGE"]
+__all__ = ["MLPSpec", "mlp_definitions", "TANH_RANGE", "TANH_STEPS"]
 
-NORM_SHIFT = 12
-"""Fractional bits of the normalisation's fixed-point gains."""
 TANH_RANGE = 4.0
 """tanh's table spans [−4, 4] (tanh(4) = 0.9993: 127 in Q7) ..."""
 TANH_STEPS = 1024
 """... in 1024 steps of 1/128 (1 KB of flash): the table's own error ≤ 1/256."""
 RELU_RANGE = 8.0
 """A ReLU layer's outputs are int8 steps of RELU_RANGE/127 (its inputs' std units)."""
+COUNTS_PER_STEP = 8.0
+"""A neuron's shifted sum has 8-16 counts per step of its table (or ReLU step): its
+truncation and its 16-bit multiplier's rounding each move the index by ≤ 1/8 step."""
 
 
 @dataclass(frozen=True)
@@ -77,12 +83,9 @@ class MLPSpec:
     residual_scale: float = 0.0
     low: float = -1.0
     high: float = 1.0
-    input_bits: int = 16
-    """The first layer's inputs: int16 (steps of clip/32767 of a standard deviation) or int8
-    (clip/127: half the multiplies, the AVR's cycle budget for larger networks)."""
 
     @classmethod
-    def from_policy(cls, policy: Any, input_bits: int = 16) -> MLPSpec:
+    def from_policy(cls, policy: Any) -> MLPSpec:
         """The spec of a :class:`~controllers.ppo.LearnedController` on its NumPy actor."""
         actor = getattr(policy, "_actor", None)
         layout = policy.layout
@@ -113,7 +116,6 @@ class MLPSpec:
             scale=None if scale is None else np.asarray(scale, dtype=float),
             clip=clip,
             residual_scale=float(layout.residual_scale) if layout.base is not None else 0.0,
-            input_bits=input_bits,
         )
 
     @property
@@ -130,7 +132,7 @@ def _rows_int8(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     w = np.asarray(w, dtype=np.float64)
     peak = np.max(np.abs(w), axis=1)
     s = np.where(peak > 0, peak / 127.0, 1.0)
-    q = np.clip(np.round(w / s[:, None]), -127, 127).astype(np.int8)
+    q = np.clip(np.round(w / s[:, None]), -127, 127).astype(np.int64)
     return q, s
 
 
@@ -145,14 +147,48 @@ def _frame_ranges(spec: MLPSpec) -> tuple[np.ndarray, np.ndarray]:
     return 0.5 * (lo + hi), 0.5 * (hi - lo)
 
 
-def mlp_definitions(
-    policy: Any, input_bits: int = 16
-) -> tuple[list[str], list[str], dict[str, Any]]:
-    """(macro lines, array lines, card info) of ``ctl_params.h`` for a policy or an MLPSpec
-    (``input_bits`` applies to a policy; a spec has its own)."""
-    spec = policy if isinstance(policy, MLPSpec) else MLPSpec.from_policy(policy, input_bits)
-    if spec.input_bits not in (8, 16):
-        raise ValueError(f"export-c: input_bits={spec.input_bits!r}; allowed: 8, 16")
+def _folded_inputs(spec: MLPSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The first layer on history counts: per input the normalised value ``a · q + b`` of a
+    count ``q``, and the counts' bounds where normalisation clips (``lo``, ``hi``)."""
+    n, k = spec.n_stack, spec.frame_dim
+    centre, half = _frame_ranges(spec)
+    step = half / 32767.0  # raw value per history count
+    mean = np.zeros(n * k) if spec.mean is None else spec.mean
+    scale = np.ones(n * k) if spec.scale is None else spec.scale
+    pos = np.arange(n * k) % k
+    a = step[pos] * scale
+    b = (centre[pos] - mean) * scale
+    lo = np.clip(np.round((-spec.clip - b) / a), -32767, 32767)
+    hi = np.clip(np.round((spec.clip - b) / a), -32767, 32767)
+    return a, b, lo, hi
+
+
+def _neurons(
+    q: np.ndarray, s: np.ndarray, bias: np.ndarray, in_step: float, hidden: str | None, offset: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per row: the constant ``c`` added to the unsigned sum (bias and the offsets' cross
+    terms), the shift and the 16-bit multiplier of the table index (``hidden`` None: the
+    head, whose constant holds the cross terms only)."""
+    n_in = q.shape[1]
+    # Σ q x = Σ u xu − offset_w Σ xu − offset_x Σ u + n offset_w offset_x, u = q + 128,
+    # xu = x + offset_x; the C subtracts 128 Σ xu, the rest is the row's constant.
+    cross = -offset * (q + 128).sum(axis=1) + n_in * 128 * offset
+    if hidden is None:
+        return cross, np.zeros(q.shape[0]), np.zeros(q.shape[0])
+    per_unit = TANH_STEPS / (2.0 * TANH_RANGE) if hidden == "Tanh" else 127.0 / RELU_RANGE
+    g = s * in_step * per_unit  # table (or ReLU) steps per count of the sum
+    if np.any(g >= 1.0):
+        raise ValueError("export-c: a weight row moves its neuron by a whole step per count")
+    rounding = 0.0 if hidden == "Tanh" else 0.5  # tanh: the step's index; ReLU: rounded
+    c = cross + np.round((bias * per_unit + rounding) / g)
+    shift = np.maximum(0, np.floor(np.log2(1.0 / (COUNTS_PER_STEP * g)))).astype(int)
+    m = np.round(g * 2.0 ** (16 + shift))
+    return c, shift, m
+
+
+def mlp_definitions(policy: Any) -> tuple[list[str], list[str], dict[str, Any]]:
+    """(macro lines, array lines, card info) of ``ctl_params.h`` for a policy or an MLPSpec."""
+    spec = policy if isinstance(policy, MLPSpec) else MLPSpec.from_policy(policy)
     if spec.activation not in ("Tanh", "ReLU"):
         raise ValueError(f"export-c: activation {spec.activation!r}; allowed: Tanh, ReLU")
     if not spec.layers:
@@ -164,27 +200,16 @@ def mlp_definitions(
         raise ValueError(f"export-c: layers of {sizes} values; at most 255 per layer")
     n, k = spec.n_stack, spec.frame_dim
     centre, half = _frame_ranges(spec)
-    frame_step = half / 32767.0  # raw value per history count
-    x_step = spec.clip / (32767.0 if spec.input_bits == 16 else 127.0)  # per input count
-    mean = np.zeros(n * k) if spec.mean is None else spec.mean
-    scale = np.ones(n * k) if spec.scale is None else spec.scale
-    pos = np.arange(n * k) % k
-    gain = frame_step[pos] * scale / x_step * 2.0**NORM_SHIFT
-    offset = (centre[pos] - mean) * scale / x_step * 2.0**NORM_SHIFT
-    limit = 2.0**31 - 1
-    if np.any(np.abs(gain) * 32767 + np.abs(offset) >= limit):
-        raise ValueError("export-c: the normalisation does not fit int32 fixed point")
+    a, b, lo, hi = _folded_inputs(spec)
     macros = [
         "#define CTL_HAS_MLP 1",
         f"#define MLP_N_STACK {n}",
         f"#define MLP_FRAME_DIM {k}",
         f"#define MLP_INPUTS {n * k}",
         f"#define MLP_N_LAYERS {len(spec.layers)}",
-        f"#define MLP_INPUT_BITS {spec.input_bits}",
         f"#define MLP_TANH_STEPS {TANH_STEPS}",
         f"#define MLP_MAX_WIDTH {max(sizes[1:])}",
         f"#define MLP_RELU {int(spec.activation == 'ReLU')}",
-        f"#define MLP_NORM_SHIFT {NORM_SHIFT}",
         f"#define MLP_RESIDUAL {int(spec.residual_scale > 0)}",
         f"#define MLP_RESIDUAL_SCALE {spec.residual_scale!r}f",
         f"#define MLP_LOW {spec.low!r}f",
@@ -192,33 +217,47 @@ def mlp_definitions(
     ]
     arrays = [
         c_array("MLP_FRAME_CENTRE", centre, "float"),
-        c_array("MLP_FRAME_INV_STEP", 1.0 / frame_step, "float"),
-        c_array("MLP_NORM_GAIN", np.round(gain), "int32_t"),
-        c_array("MLP_NORM_OFFSET", np.round(offset), "int32_t"),
+        c_array("MLP_FRAME_INV_STEP", 32767.0 / half, "float"),
+        c_array("MLP_X_LO", lo, "int16_t"),
+        c_array("MLP_X_HI", hi, "int16_t"),
     ]
-    # Each layer's input step: int16 normalised inputs, then int8 activations.
-    in_step = x_step
+    # The first layer on the counts (the normalisation folded in), then int8 activations.
+    w0, b0 = (np.asarray(v, dtype=np.float64) for v in spec.layers[0])
+    folded = [(w0 * a[None, :], b0 + w0 @ b)] + [
+        (np.asarray(w, dtype=np.float64), np.asarray(bb, dtype=np.float64))
+        for w, bb in [*spec.layers[1:], spec.head]
+    ]
+    in_step, offset = 1.0, 32768  # the first layer's inputs: counts, stored + 32768
     act_step = 1.0 / 127.0 if spec.activation == "Tanh" else RELU_RANGE / 127.0
     layer_desc = []
-    n_layers = len(spec.layers)
-    for i, (w, b) in enumerate([*spec.layers, spec.head]):
+    limit = 2.0**31 - 2.0**30
+    for i, (w, bias) in enumerate(folded):
+        hidden = spec.activation if i < len(spec.layers) else None
         q, s = _rows_int8(w)
-        gain, bias = s * in_step, np.asarray(b, dtype=float)
-        if i < n_layers and spec.activation == "Tanh":  # table steps, from its middle
-            per_unit = TANH_STEPS / (2.0 * TANH_RANGE)
-            gain, bias = gain * per_unit, bias * per_unit + TANH_STEPS / 2
-        elif i < n_layers:  # ReLU: int8 steps of RELU_RANGE / 127, rounded
-            gain, bias = gain * (127.0 / RELU_RANGE), bias * (127.0 / RELU_RANGE)
+        c, shift, m = _neurons(q, s, bias, in_step, hidden, offset)
+        if np.any(np.abs(c) >= limit):
+            raise ValueError(f"export-c: layer {i}'s biases do not fit its 32-bit sums")
         arrays += [
-            c_array(f"MLP_W{i}", q, "int8_t"),
-            c_array(f"MLP_S{i}", gain, "float"),
-            c_array(f"MLP_B{i}", bias, "float"),
+            c_array(f"MLP_W{i}", q + 128, "uint8_t"),
+            c_array(f"MLP_C{i}", c, "int32_t"),
         ]
-        layer_desc.append(f"{{MLP_W{i}[0], MLP_S{i}, MLP_B{i}, {w.shape[1]}, {w.shape[0]}}}")
-        in_step = act_step
+        if hidden is None:
+            arrays += [
+                f"#define MLP_HEAD_SCALE {float(s[0] * in_step)!r}f",
+                f"#define MLP_HEAD_BIAS {float(bias[0])!r}f",
+            ]
+            layer_desc.append(f"{{MLP_W{i}[0], MLP_C{i}, 0, 0, {w.shape[1]}, {w.shape[0]}}}")
+        else:
+            arrays += [
+                c_array(f"MLP_SH{i}", shift, "uint8_t"),
+                c_array(f"MLP_M{i}", m, "uint16_t"),
+            ]
+            layer_desc.append(
+                f"{{MLP_W{i}[0], MLP_C{i}, MLP_SH{i}, MLP_M{i}, {w.shape[1]}, {w.shape[0]}}}"
+            )
+        in_step, offset = act_step, 128
     centres = (np.arange(TANH_STEPS) + 0.5 - TANH_STEPS / 2) * (2.0 * TANH_RANGE / TANH_STEPS)
-    tanh_table = np.round(127.0 * np.tanh(centres))
-    arrays.append(c_array("MLP_TANH", tanh_table, "int8_t"))
+    arrays.append(c_array("MLP_TANH", 128 + np.round(127.0 * np.tanh(centres)), "uint8_t"))
     macros.append(f"#define MLP_LAYER_TABLE {{{', '.join(layer_desc)}}}")
     info = {
         "inputs": n * k,
@@ -226,7 +265,20 @@ def mlp_definitions(
         "multiply_adds": spec.multiply_adds,
         "activation": spec.activation,
         "weights": "int8 per row, in flash",
-        "inputs_fixed_point": f"int{spec.input_bits}, {x_step:.3g} of a standard deviation",
+        "inputs_fixed_point": "int16 history counts, normalisation folded into layer 0",
         "residual_scale": spec.residual_scale,
     }
     return macros, arrays, info
+
+
+def residual_budget(spec: MLPSpec) -> str:
+    """Why a residual policy (an LQR and a network) does not fit the ATmega328P, in numbers."""
+    macs = spec.multiply_adds
+    return (
+        f"a residual policy is lqr_fast and a network of {macs} multiply-adds: lqr_fast's "
+        "worst step alone takes 144 909 of the 160 000 cycles a step may take and its update "
+        "clocks ~800 of the 1 536 bytes of RAM, and the network adds "
+        f"~{math.ceil(macs * 20 / 1000)} k cycles and its history and activations (the "
+        "residual of 11 328 multiply-adds measured 382 983 cycles and 1 739 bytes); export a "
+        "plain policy (no base controller)"
+    )

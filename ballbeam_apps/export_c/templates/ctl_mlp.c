@@ -1,5 +1,6 @@
-/* A learned policy's MLP in fixed point (ballbeam_apps/export_c/params_mlp.py describes the
- * number formats): the observation history, the normalisation, int8 weights in flash. */
+/* A learned policy's MLP in integers (ballbeam_apps/export_c/params_mlp.py describes the
+ * number formats): the history as int16 counts, the normalisation folded into the first
+ * layer, int8 weights in flash stored offset by 128, table indices in fixed point. */
 #include "ctl_params.h"
 #if CTL_HAS_MLP
 #include <math.h>
@@ -8,9 +9,10 @@
 #include "ctl_mlp.h"
 
 typedef struct {
-    const int8_t *w; /* n_out rows of n_in, flash */
-    const float *s;  /* per row: weight scale x input step, in the activation's units */
-    const float *b;  /* per row: bias in the activation's units (the head's: plain) */
+    const uint8_t *w;  /* n_out rows of n_in weights + 128, flash */
+    const int32_t *c;  /* per row: the sum's constant (bias, offsets' cross terms) */
+    const uint8_t *sh; /* per row (hidden layers): the sum's shift ... */
+    const uint16_t *m; /* ... and the multiplier to table (ReLU) steps, 2^-16 */
     uint8_t n_in, n_out;
 } mlp_layer;
 
@@ -18,16 +20,10 @@ static const mlp_layer layers[MLP_N_LAYERS + 1] = MLP_LAYER_TABLE;
 
 static int16_t hist[MLP_N_STACK][MLP_FRAME_DIM];
 static uint8_t empty = 1;
-#if MLP_INPUT_BITS == 16
-static int16_t x[MLP_INPUTS]; /* the normalised inputs (little-endian: low byte first) */
-#else
-static int8_t x[MLP_INPUTS];
-#endif
-static int8_t h[2][MLP_MAX_WIDTH];
+static uint16_t x[MLP_INPUTS];      /* clamped counts + 32768 (little-endian: low byte first) */
+static uint8_t h[2][MLP_MAX_WIDTH]; /* activations in Q7 + 128 */
 
 void mlp_reset(void) { empty = 1; }
-
-static int16_t sat16(int32_t v) { return v > 32767 ? 32767 : (v < -32767 ? -32767 : (int16_t)v); }
 
 static int16_t frame_q(float v, uint8_t j) {
     float q = (v - CTL_RDF(MLP_FRAME_CENTRE[j])) * CTL_RDF(MLP_FRAME_INV_STEP[j]);
@@ -36,129 +32,124 @@ static int16_t frame_q(float v, uint8_t j) {
     return (int16_t)lroundf(q);
 }
 
-/* A neuron's output from its sum: the scale and bias are folded offline into the
- * activation's own units (tanh: table steps, offset to the table's middle; ReLU: Q steps). */
-static int8_t activate(int32_t acc, float s, float b) {
-    float t = (float)acc * s + b;
-#if MLP_RELU
-    int32_t i = (int32_t)(t + 0.5f); /* rounded (t > -0.5); clamped in integers */
-    return i <= 0 ? 0 : (i >= 127 ? 127 : (int8_t)i);
-#else
-    int32_t i = (int32_t)t; /* the table's step (toward zero: t < 1 gives the first) */
-    return CTL_RDB(MLP_TANH[i <= 0 ? 0 : (i >= MLP_TANH_STEPS - 1 ? MLP_TANH_STEPS - 1 : i)]);
-#endif
-}
-
-/* Dot products of n int8 weights read from flash (advancing *w) with RAM activations:
- * int8 x int8 (dot_ss) and int16 x int8 (dot_16). On the AVR, a loop of
- * ld, lpm, muls/mulsu and a 24-bit add: ~15 cycles a multiply-add (avr-gcc's own loop takes
- * ~60, through its widening multiply routine). The sums fit 24 bits: 255 * 127 * 255. */
+/* Dot products of n unsigned weights read from flash (advancing *w) with RAM inputs:
+ * uint16 (dot_16: two 8 x 8 multiplies, the low and high bytes' sums kept apart in 24 bits
+ * each) and uint8 (dot_8). On the AVR a loop of ld, lpm, mul and a 24-bit add, two
+ * multiply-adds a turn: ~18 cycles a multiply-add for dot_16, ~11 for dot_8. */
 #ifdef __AVR__
-static int32_t dot_ss(const int8_t *a, const int8_t **w, uint8_t n) {
-    uint8_t a0, a1, a2, zero, va, vw;
-    const int8_t *pw = *w;
+#define MAC16                                                                               \
+    "ld %[lo], %a[pa]+\n\tld %[hi], %a[pa]+\n\tlpm %[vw], Z+\n\t"                           \
+    "mul %[vw], %[lo]\n\tadd %[l0], r0\n\tadc %[l1], r1\n\tadc %[l2], %[z]\n\t"             \
+    "mul %[vw], %[hi]\n\tadd %[h0], r0\n\tadc %[h1], r1\n\tadc %[h2], %[z]\n\t"
+static uint32_t dot_16(const uint16_t *a, const uint8_t **w, uint8_t n) {
+    uint8_t l0, l1, l2, h0, h1, h2, zero, lo, hi, vw;
+    const uint8_t *pw = *w;
     __asm__ volatile(
-        "clr %[a0]\n\tclr %[a1]\n\tclr %[a2]\n\tclr %[z]\n"
-        "1:\n\t"
-        "ld %[va], %a[pa]+\n\t"
-        "lpm %[vw], Z+\n\t"
-        "muls %[va], %[vw]\n\t"
-        "add %[a0], r0\n\t"
-        "adc %[a1], r1\n\t"
-        "adc %[a2], %[z]\n\t"
-        "sbrc r1, 7\n\t"
-        "dec %[a2]\n\t"
-        "dec %[n]\n\t"
-        "brne 1b\n\t"
-        "clr r1\n"
-        : [a0] "=&r"(a0), [a1] "=&r"(a1), [a2] "=&r"(a2), [z] "=&r"(zero), [va] "=&a"(va),
-          [vw] "=&a"(vw), [pa] "+e"(a), "+z"(pw), [n] "+r"(n)
-        :
-        : "r0", "memory");
-    *w = pw;
-    return (int32_t)(((uint32_t)a2 << 16) | ((uint16_t)a1 << 8) | a0) << 8 >> 8;
-}
-
-#if MLP_INPUT_BITS == 16
-/* int16 inputs (low byte unsigned, high byte signed) times int8 weights: two hardware
- * multiplies an input, one weight read; a 32-bit sum. */
-static int32_t dot_16(const int16_t *a, const int8_t **w, uint8_t n) {
-    uint8_t a0, a1, a2, a3, zero, lo, hi, vw;
-    const int8_t *pw = *w;
-    __asm__ volatile(
-        "clr %[a0]\n\tclr %[a1]\n\tclr %[a2]\n\tclr %[a3]\n\tclr %[z]\n"
-        "1:\n\t"
-        "ld %[lo], %a[pa]+\n\t"
-        "ld %[hi], %a[pa]+\n\t"
-        "lpm %[vw], Z+\n\t"
-        "mulsu %[vw], %[lo]\n\t"
-        "add %[a0], r0\n\t"
-        "adc %[a1], r1\n\t"
-        "adc %[a2], %[z]\n\t"
-        "adc %[a3], %[z]\n\t"
-        "sbrs r1, 7\n\t"
-        "rjmp 2f\n\t"
-        "subi %[a2], 1\n\t"
-        "sbc %[a3], %[z]\n"
+        "clr %[l0]\n\tclr %[l1]\n\tclr %[l2]\n\tclr %[h0]\n\tclr %[h1]\n\tclr %[h2]\n\t"
+        "clr %[z]\n\t"
+        "lsr %[n]\n\t"
+        "brcc 2f\n\t" MAC16
         "2:\n\t"
-        "muls %[hi], %[vw]\n\t"
-        "add %[a1], r0\n\t"
-        "adc %[a2], r1\n\t"
-        "adc %[a3], %[z]\n\t"
-        "sbrc r1, 7\n\t"
-        "dec %[a3]\n\t"
+        "tst %[n]\n\t"
+        "breq 3f\n"
+        "1:\n\t" MAC16 MAC16
         "dec %[n]\n\t"
-        "brne 1b\n\t"
+        "brne 1b\n"
+        "3:\n\t"
         "clr r1\n"
-        : [a0] "=&d"(a0), [a1] "=&d"(a1), [a2] "=&d"(a2), [a3] "=&r"(a3), [z] "=&r"(zero),
-          [lo] "=&a"(lo), [hi] "=&a"(hi), [vw] "=&a"(vw), [pa] "+e"(a), "+z"(pw), [n] "+r"(n)
+        : [l0] "=&r"(l0), [l1] "=&r"(l1), [l2] "=&r"(l2), [h0] "=&r"(h0), [h1] "=&r"(h1),
+          [h2] "=&r"(h2), [z] "=&r"(zero), [lo] "=&r"(lo), [hi] "=&r"(hi), [vw] "=&r"(vw),
+          [pa] "+e"(a), "+z"(pw), [n] "+r"(n)
         :
         : "r0", "memory");
     *w = pw;
-    return (int32_t)(((uint32_t)a3 << 24) | ((uint32_t)a2 << 16) | ((uint16_t)a1 << 8) | a0);
+    return (((uint32_t)l2 << 16) | ((uint16_t)l1 << 8) | l0) +
+           ((((uint32_t)h2 << 16) | ((uint16_t)h1 << 8) | h0) << 8);
 }
-#endif
+
+#define MAC8                                                                                \
+    "ld %[va], %a[pa]+\n\tlpm %[vw], Z+\n\t"                                                \
+    "mul %[va], %[vw]\n\tadd %[a0], r0\n\tadc %[a1], r1\n\tadc %[a2], %[z]\n\t"
+static uint32_t dot_8(const uint8_t *a, const uint8_t **w, uint8_t n) {
+    uint8_t a0, a1, a2, zero, va, vw;
+    const uint8_t *pw = *w;
+    __asm__ volatile(
+        "clr %[a0]\n\tclr %[a1]\n\tclr %[a2]\n\tclr %[z]\n\t"
+        "lsr %[n]\n\t"
+        "brcc 2f\n\t" MAC8
+        "2:\n\t"
+        "tst %[n]\n\t"
+        "breq 3f\n"
+        "1:\n\t" MAC8 MAC8
+        "dec %[n]\n\t"
+        "brne 1b\n"
+        "3:\n\t"
+        "clr r1\n"
+        : [a0] "=&r"(a0), [a1] "=&r"(a1), [a2] "=&r"(a2), [z] "=&r"(zero), [va] "=&r"(va),
+          [vw] "=&r"(vw), [pa] "+e"(a), "+z"(pw), [n] "+r"(n)
+        :
+        : "r0", "memory");
+    *w = pw;
+    return ((uint32_t)a2 << 16) | ((uint16_t)a1 << 8) | a0;
+}
 #else
-static int32_t dot_ss(const int8_t *a, const int8_t **w, uint8_t n) {
-    int32_t acc = 0;
-    const int8_t *p = *w;
-    while (n--) acc += (int16_t)(*a++ * *p++);
+static uint32_t dot_16(const uint16_t *a, const uint8_t **w, uint8_t n) {
+    uint32_t acc = 0;
+    const uint8_t *p = *w;
+    while (n--) acc += (uint32_t)*a++ * *p++;
     *w = p;
     return acc;
 }
 
-#if MLP_INPUT_BITS == 16
-static int32_t dot_16(const int16_t *a, const int8_t **w, uint8_t n) {
-    int32_t acc = 0;
-    const int8_t *p = *w;
-    while (n--) acc += (int32_t)*a++ * *p++;
+static uint32_t dot_8(const uint8_t *a, const uint8_t **w, uint8_t n) {
+    uint32_t acc = 0;
+    const uint8_t *p = *w;
+    while (n--) acc += (uint32_t)(*a++ * *p++);
     *w = p;
     return acc;
 }
 #endif
-#endif
 
-/* The network's output before clipping. */
+/* A hidden neuron's output (Q7 + 128) from its signed sum with the row's constant. */
+static uint8_t activate(int32_t acc, uint8_t shift, uint16_t m) {
+    int32_t v = acc >> shift;
+    int16_t t;
+    if (v > 32767) v = 32767;
+    if (v < -32767) v = -32767;
+    t = (int16_t)(((int32_t)(int16_t)v * m) >> 16);
+#if MLP_RELU
+    return (uint8_t)(128 + (t <= 0 ? 0 : (t >= 127 ? 127 : t)));
+#else
+    t += MLP_TANH_STEPS / 2;
+    return CTL_RDU8(MLP_TANH[t <= 0 ? 0 : (t >= MLP_TANH_STEPS - 1 ? MLP_TANH_STEPS - 1 : t)]);
+#endif
+}
+
+/* The network's output before clipping. The sums are unsigned; 128 times the sum of the
+ * inputs (the weights' offset) comes off each row's, modulo 2^32. */
 static float forward(void) {
     uint8_t l, r, cur = 0;
+    uint16_t i;
+    uint32_t total = 0;
     const mlp_layer *L = &layers[0];
-    const int8_t *w = L->w;
+    const uint8_t *w = L->w;
+    for (i = 0; i < MLP_INPUTS; i++) total += x[i];
+    total <<= 7;
     for (r = 0; r < L->n_out; r++) {
-        /* first layer: the inputs (int16 or int8) */
-#if MLP_INPUT_BITS == 16
-        h[0][r] = activate(dot_16(x, &w, L->n_in), CTL_RDF(L->s[r]), CTL_RDF(L->b[r]));
-#else
-        h[0][r] = activate(dot_ss(x, &w, L->n_in), CTL_RDF(L->s[r]), CTL_RDF(L->b[r]));
-#endif
+        int32_t acc = (int32_t)(dot_16(x, &w, L->n_in) - total + (uint32_t)CTL_RDL(L->c[r]));
+        h[0][r] = activate(acc, CTL_RDU8(L->sh[r]), CTL_RDU16(L->m[r]));
     }
-    for (l = 1; l <= MLP_N_LAYERS; l++) { /* then int8 activations; the last is the head */
-        const int8_t *in = h[cur];
+    for (l = 1; l <= MLP_N_LAYERS; l++) { /* then the activations; the last is the head */
+        const uint8_t *in = h[cur];
         L = &layers[l];
         w = L->w;
+        total = 0;
+        for (r = 0; r < L->n_in; r++) total += in[r];
+        total <<= 7;
         for (r = 0; r < L->n_out; r++) {
-            int32_t acc = dot_ss(in, &w, L->n_in);
-            if (l == MLP_N_LAYERS) return (float)acc * CTL_RDF(L->s[r]) + CTL_RDF(L->b[r]);
-            h[cur ^ 1][r] = activate(acc, CTL_RDF(L->s[r]), CTL_RDF(L->b[r]));
+            int32_t acc = (int32_t)(dot_8(in, &w, L->n_in) - total + (uint32_t)CTL_RDL(L->c[r]));
+            if (l == MLP_N_LAYERS) return (float)acc * MLP_HEAD_SCALE + MLP_HEAD_BIAS;
+            h[cur ^ 1][r] = activate(acc, CTL_RDU8(L->sh[r]), CTL_RDU16(L->m[r]));
         }
         cur ^= 1;
     }
@@ -178,14 +169,9 @@ float mlp_step(const float *obs, float base_action) {
         for (f = 0; f + 1 < MLP_N_STACK; f++) memcpy(hist[f], hist[MLP_N_STACK - 1], sizeof hist[0]);
         empty = 0;
     }
-    for (i = 0; i < MLP_INPUTS; i++) {
-        int32_t v = ((int32_t)(&hist[0][0])[i] * CTL_RDL(MLP_NORM_GAIN[i]) +
-                     CTL_RDL(MLP_NORM_OFFSET[i])) >> MLP_NORM_SHIFT;
-#if MLP_INPUT_BITS == 16
-        x[i] = sat16(v);
-#else
-        x[i] = (int8_t)(v > 127 ? 127 : (v < -127 ? -127 : v));
-#endif
+    for (i = 0; i < MLP_INPUTS; i++) { /* where normalisation clips: the position's bounds */
+        int16_t q = (&hist[0][0])[i], lo = CTL_RDW(MLP_X_LO[i]), hi = CTL_RDW(MLP_X_HI[i]);
+        x[i] = (uint16_t)(q < lo ? lo : (q > hi ? hi : q)) ^ 0x8000u;
     }
     a = forward();
     a = a < MLP_LOW ? MLP_LOW : (a > MLP_HIGH ? MLP_HIGH : a);

@@ -19,13 +19,15 @@ typedef CTL_REAL ctl_real;
 #include <avr/pgmspace.h>
 #define CTL_FLASH PROGMEM
 #define CTL_RDF(x) pgm_read_float(&(x))
-#define CTL_RDB(x) ((int8_t)pgm_read_byte(&(x)))
+#define CTL_RDU8(x) ((uint8_t)pgm_read_byte(&(x)))
+#define CTL_RDU16(x) ((uint16_t)pgm_read_word(&(x)))
 #define CTL_RDW(x) ((int16_t)pgm_read_word(&(x)))
 #define CTL_RDL(x) ((int32_t)pgm_read_dword(&(x)))
 #else
 #define CTL_FLASH
 #define CTL_RDF(x) ((ctl_real)(x))
-#define CTL_RDB(x) (x)
+#define CTL_RDU8(x) (x)
+#define CTL_RDU16(x) (x)
 #define CTL_RDW(x) (x)
 #define CTL_RDL(x) (x)
 #endif
