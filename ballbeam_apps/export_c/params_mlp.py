@@ -183,6 +183,8 @@ def _neurons(
     c = cross + np.round((bias * per_unit + rounding) / g)
     shift = np.maximum(0, np.floor(np.log2(1.0 / (COUNTS_PER_STEP * g)))).astype(int)
     m = np.round(g * 2.0 ** (16 + shift))
+    if np.any(m > 65535):
+        raise ValueError("export-c: a weight row's scale does not fit a 16-bit multiplier")
     return c, shift, m
 
 
