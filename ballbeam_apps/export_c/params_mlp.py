@@ -22,7 +22,7 @@ quantisation and the head's output:
 - the head's sum is scaled to the action in float (one multiply-add a step).
 
 :class:`MLPSpec` holds what is exported, from a policy (:meth:`MLPSpec.from_policy`) or from
-arrays (a test's random network).
+arrays.
 """
 
 from __future__ import annotations
