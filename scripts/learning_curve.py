@@ -1,6 +1,6 @@
 """The learning curve of a training run: evaluation mean |e| against env steps and wall time.
 
-    python scripts/learning_curve.py runs/ppo_seed1 --out docs/images/learning_curve.png
+    python scripts/learning_curve.py runs/ppo_seed1 --out docs/img/learning_curve.png
 
 Reads the run's ``eval.csv`` (one row per evaluation of ``ballbeam train``'s callback: the
 nominal bench's square, sine and random-step tests, 60 s each) and draws each scenario's mean
