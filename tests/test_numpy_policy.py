@@ -111,14 +111,20 @@ def test_the_shipped_policy_acts_without_torch(tmp_path: Path) -> None:
     assert out.stdout.strip().endswith("ok")
 
 
-def test_the_weights_read_are_the_mlp_of_the_card() -> None:
-    state = read_state_dict(SHIPPED)
-    actor = NumpyActor(SHIPPED)
+@pytest.mark.parametrize(("name", "width"), [("ppo", 32), ("ppo_residual", 64)])
+def test_the_weights_read_are_the_mlp_of_the_card(name: str, width: int) -> None:
+    """The actor of each shipped card: `ppo` 96-32-32-1 (4 128 multiply-adds, the Uno's size),
+    `ppo_residual` 112-64-64-1 (its frames carry the base's action too)."""
+    path = default_policy_path(name)
+    state = read_state_dict(path)
+    actor = NumpyActor(path)
     assert actor.activation_name == "Tanh"
-    assert [w.shape for w, _ in actor.layers] == [(64, actor.input_size), (64, 64)]
-    assert actor.head[0].shape == (1, 64)
+    assert [w.shape for w, _ in actor.layers] == [(width, actor.input_size), (width, width)]
+    assert actor.head[0].shape == (1, width)
     np.testing.assert_array_equal(actor.layers[1][0], state["mlp_extractor.policy_net.2.weight"])
-    assert actor.multiply_adds == 64 * actor.input_size + 64 * 64 + 64
+    assert actor.multiply_adds == width * actor.input_size + width * width + width
+    if name == "ppo":
+        assert actor.input_size == 96 and actor.multiply_adds == 4128
 
 
 def _with_policy_pth(tmp_path: Path, data_pkl: bytes) -> Path:
