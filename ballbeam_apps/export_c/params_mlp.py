@@ -1,4 +1,4 @@
-"""A PPO MLP policy's numbers as C: int8 weights in flash, integer arithmetic throughout.
+"""A PPO MLP policy's numbers as C: integer weights in flash, integer arithmetic throughout.
 
 The network is :class:`controllers.numpy_policy.NumpyActor`'s (tanh or ReLU hidden layers, a
 linear head clipped to the action space) with the observation history and the ``VecNormalize``
@@ -12,9 +12,13 @@ quantisation and the head's output:
   affine in ``q`` between two bounds, so the C clamps each count to its position's bounds and
   the first layer's weights and biases absorb the affine map (exact up to the rounding of the
   bounds, half a count);
-- weights are int8 with one scale per row (symmetric, max |w| → 127), stored offset by 128
-  (unsigned) so the AVR's unsigned ``mul`` needs no sign handling; the offsets' cross terms are
-  one sum of the inputs per layer and a constant per row;
+- weights have one scale per row (symmetric) and are stored offset to unsigned, so the AVR's
+  unsigned ``mul`` needs no sign handling; the offsets' cross terms are one sum of the inputs
+  per layer and a constant per row. The first layer's are int16 (max |w| → 32767, + 32768):
+  its weights on a value's 16 nearly equal frames may cancel (large of both signs, a small
+  sum), and int8 rounding then changes the value's gain (by 5 % on the shipped ``ppo``); its
+  sum is Σ w x / 256, from four byte products a multiply-add. The layers after it are int8
+  (max |w| → 127, + 128) on Q7 activations;
 - each neuron's sum becomes its table index in integers: ``((sum + c) >> shift) · m >> 16``
   (the row's scale as a 16-bit multiplier ``m`` with its own ``shift``, 8-16 counts of the
   shifted sum per table step), then tanh from a 1024-step table over [−4, 4] (Q7, offset to
@@ -43,6 +47,8 @@ TANH_STEPS = 1024
 """... in 1024 steps of 1/128 (1 KB of flash): the table's own error ≤ 1/256."""
 RELU_RANGE = 8.0
 """A ReLU layer's outputs are int8 steps of RELU_RANGE/127 (its inputs' std units)."""
+FIRST_LAYER_MAX_INPUTS = 128
+"""The first layer's sums of byte products fit 24 bits (on the AVR) up to 128 inputs."""
 COUNTS_PER_STEP = 8.0
 """A neuron's shifted sum has 8-16 counts per step of its table (or ReLU step): its
 truncation and its 16-bit multiplier's rounding each move the index by ≤ 1/8 step."""
@@ -127,12 +133,12 @@ class MLPSpec:
         return int(sum(w.size for w, _ in self.layers) + self.head[0].size)
 
 
-def _rows_int8(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Symmetric per-row int8 weights and their scales (w ≈ q · s)."""
+def _rows_int(w: np.ndarray, top: int = 127) -> tuple[np.ndarray, np.ndarray]:
+    """Symmetric per-row integer weights in ±``top`` and their scales (w ≈ q · s)."""
     w = np.asarray(w, dtype=np.float64)
     peak = np.max(np.abs(w), axis=1)
-    s = np.where(peak > 0, peak / 127.0, 1.0)
-    q = np.clip(np.round(w / s[:, None]), -127, 127).astype(np.int64)
+    s = np.where(peak > 0, peak / float(top), 1.0)
+    q = np.clip(np.round(w / s[:, None]), -top, top).astype(np.int64)
     return q, s
 
 
@@ -163,16 +169,33 @@ def _folded_inputs(spec: MLPSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
     return a, b, lo, hi
 
 
+def _cross_int8(q: np.ndarray, offset: int) -> np.ndarray:
+    """The int8 rows' cross terms: Σ q x = Σ u xu − 128 Σ xu − offset Σ u + n 128 offset,
+    u = q + 128, xu = x + offset; the C subtracts 128 Σ xu, the rest is the row's constant."""
+    return -offset * (q + 128).sum(axis=1) + q.shape[1] * 128 * offset
+
+
+def _cross_int16(q: np.ndarray) -> np.ndarray:
+    """The first layer's (int16 weights ``q`` on counts, both stored + 32768): its sum is
+    Σ q x / 256 = Σ u xu / 256 − 128 Σ xu − 128 Σ u + n 2^22. The C's Σ u xu / 256 drops
+    each low-byte product's low byte (< 1 each): n / 2, their mean, is added back.
+    The C subtracts 128 Σ xu, the rest is the row's constant."""
+    n_in = q.shape[1]
+    return -128 * (q + 32768).sum(axis=1) + n_in * 2**22 + n_in // 2
+
+
 def _neurons(
-    q: np.ndarray, s: np.ndarray, bias: np.ndarray, in_step: float, hidden: str | None, offset: int
+    q: np.ndarray,
+    s: np.ndarray,
+    bias: np.ndarray,
+    in_step: float,
+    hidden: str | None,
+    cross: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per row: the constant ``c`` added to the unsigned sum (bias and the offsets' cross
     terms), the shift and the 16-bit multiplier of the table index (``hidden`` None: the
-    head, whose constant holds the cross terms only)."""
-    n_in = q.shape[1]
-    # Σ q x = Σ u xu − offset_w Σ xu − offset_x Σ u + n offset_w offset_x, u = q + 128,
-    # xu = x + offset_x; the C subtracts 128 Σ xu, the rest is the row's constant.
-    cross = -offset * (q + 128).sum(axis=1) + n_in * 128 * offset
+    head, whose constant holds the cross terms only); ``in_step``: the inputs' value per
+    count of the sum, per unit of ``s``."""
     if hidden is None:
         return cross, np.zeros(q.shape[0]), np.zeros(q.shape[0])
     per_unit = TANH_STEPS / (2.0 * TANH_RANGE) if hidden == "Tanh" else 127.0 / RELU_RANGE
@@ -229,23 +252,30 @@ def mlp_definitions(policy: Any) -> tuple[list[str], list[str], dict[str, Any]]:
         (np.asarray(w, dtype=np.float64), np.asarray(bb, dtype=np.float64))
         for w, bb in [*spec.layers[1:], spec.head]
     ]
-    in_step, offset = 1.0, 32768  # the first layer's inputs: counts, stored + 32768
+    if n * k > FIRST_LAYER_MAX_INPUTS:
+        raise ValueError(
+            f"export-c: {n * k} inputs; the first layer's int16 sums hold at most "
+            f"{FIRST_LAYER_MAX_INPUTS}"
+        )
     act_step = 1.0 / 127.0 if spec.activation == "Tanh" else RELU_RANGE / 127.0
     layer_desc = []
     limit = 2.0**31 - 2.0**30
     for i, (w, bias) in enumerate(folded):
         hidden = spec.activation if i < len(spec.layers) else None
-        q, s = _rows_int8(w)
-        c, shift, m = _neurons(q, s, bias, in_step, hidden, offset)
+        if i == 0:  # int16 weights on the counts, the sum in units of 256
+            q, s = _rows_int(w, 32767)
+            c, shift, m = _neurons(q, s, bias, 256.0, hidden, _cross_int16(q))
+            weights = c_array("MLP_W0", q + 32768, "uint16_t")
+        else:  # int8 weights on the Q7 activations
+            q, s = _rows_int(w)
+            c, shift, m = _neurons(q, s, bias, act_step, hidden, _cross_int8(q, 128))
+            weights = c_array(f"MLP_W{i}", q + 128, "uint8_t")
         if np.any(np.abs(c) >= limit):
             raise ValueError(f"export-c: layer {i}'s biases do not fit its 32-bit sums")
-        arrays += [
-            c_array(f"MLP_W{i}", q + 128, "uint8_t"),
-            c_array(f"MLP_C{i}", c, "int32_t"),
-        ]
+        arrays += [weights, c_array(f"MLP_C{i}", c, "int32_t")]
         if hidden is None:
             arrays += [
-                f"#define MLP_HEAD_SCALE {float(s[0] * in_step)!r}f",
+                f"#define MLP_HEAD_SCALE {float(s[0] * act_step)!r}f",
                 f"#define MLP_HEAD_BIAS {float(bias[0])!r}f",
             ]
             layer_desc.append(f"{{MLP_W{i}[0], MLP_C{i}, 0, 0, {w.shape[1]}, {w.shape[0]}}}")
@@ -254,10 +284,10 @@ def mlp_definitions(policy: Any) -> tuple[list[str], list[str], dict[str, Any]]:
                 c_array(f"MLP_SH{i}", shift, "uint8_t"),
                 c_array(f"MLP_M{i}", m, "uint16_t"),
             ]
+            cast = "(const uint8_t *)" if i == 0 else ""
             layer_desc.append(
-                f"{{MLP_W{i}[0], MLP_C{i}, MLP_SH{i}, MLP_M{i}, {w.shape[1]}, {w.shape[0]}}}"
+                f"{{{cast}MLP_W{i}[0], MLP_C{i}, MLP_SH{i}, MLP_M{i}, {w.shape[1]}, {w.shape[0]}}}"
             )
-        in_step, offset = act_step, 128
     centres = (np.arange(TANH_STEPS) + 0.5 - TANH_STEPS / 2) * (2.0 * TANH_RANGE / TANH_STEPS)
     arrays.append(c_array("MLP_TANH", 128 + np.round(127.0 * np.tanh(centres)), "uint8_t"))
     macros.append(f"#define MLP_LAYER_TABLE {{{', '.join(layer_desc)}}}")
@@ -266,7 +296,7 @@ def mlp_definitions(policy: Any) -> tuple[list[str], list[str], dict[str, Any]]:
         "layers": sizes[1:] + [1],
         "multiply_adds": spec.multiply_adds,
         "activation": spec.activation,
-        "weights": "int8 per row, in flash",
+        "weights": "int16 per row in the first layer, int8 per row after it, in flash",
         "inputs_fixed_point": "int16 history counts, normalisation folded into layer 0",
         "residual_scale": spec.residual_scale,
     }

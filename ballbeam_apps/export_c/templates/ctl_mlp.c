@@ -1,6 +1,7 @@
 /* A learned policy's MLP in integers (ballbeam_apps/export_c/params_mlp.py describes the
  * number formats): the history as int16 counts, the normalisation folded into the first
- * layer, int8 weights in flash stored offset by 128, table indices in fixed point. */
+ * layer, int16 weights (the first layer) and int8 (after it) in flash, stored offset to
+ * unsigned, table indices in fixed point. */
 #include "ctl_params.h"
 #if CTL_HAS_MLP
 #include <math.h>
@@ -9,7 +10,7 @@
 #include "ctl_mlp.h"
 
 typedef struct {
-    const uint8_t *w;  /* n_out rows of n_in weights + 128, flash */
+    const uint8_t *w;  /* n_out rows of n_in weights + 128 (layer 0: uint16, + 32768), flash */
     const int32_t *c;  /* per row: the sum's constant (bias, offsets' cross terms) */
     const uint8_t *sh; /* per row (hidden layers): the sum's shift ... */
     const uint16_t *m; /* ... and the multiplier to table (ReLU) steps, 2^-16 */
@@ -33,38 +34,41 @@ static int16_t frame_q(float v, uint8_t j) {
 }
 
 /* Dot products of n unsigned weights read from flash (advancing *w) with RAM inputs:
- * uint16 (dot_16: two 8 x 8 multiplies, the low and high bytes' sums kept apart in 24 bits
- * each) and uint8 (dot_8). On the AVR a loop of ld, lpm, mul and a 24-bit add, two
- * multiply-adds a turn: ~18 cycles a multiply-add for dot_16, ~11 for dot_8. */
+ * uint16 by uint16 (dot_w16: Σ w x / 256, each product's four byte products kept in three
+ * sums of 24, 24 and 16 bits, the lowest's low byte dropped) and uint8 by uint8 (dot_8). On
+ * the AVR a loop of ld, lpm, mul and adds, two multiply-adds a turn: ~31 cycles a
+ * multiply-add for dot_w16, ~11 for dot_8. */
 #ifdef __AVR__
-#define MAC16                                                                               \
-    "ld %[lo], %a[pa]+\n\tld %[hi], %a[pa]+\n\tlpm %[vw], Z+\n\t"                           \
-    "mul %[vw], %[lo]\n\tadd %[l0], r0\n\tadc %[l1], r1\n\tadc %[l2], %[z]\n\t"             \
-    "mul %[vw], %[hi]\n\tadd %[h0], r0\n\tadc %[h1], r1\n\tadc %[h2], %[z]\n\t"
-static uint32_t dot_16(const uint16_t *a, const uint8_t **w, uint8_t n) {
-    uint8_t l0, l1, l2, h0, h1, h2, zero, lo, hi, vw;
-    const uint8_t *pw = *w;
+#define MACW                                                                                \
+    "ld %[xl], %a[pa]+\n\tld %[xh], %a[pa]+\n\tlpm %[wl], Z+\n\tlpm %[wh], Z+\n\t"            \
+    "mul %[wh], %[xh]\n\tadd %[h0], r0\n\tadc %[h1], r1\n\tadc %[h2], %[z]\n\t"             \
+    "mul %[wl], %[xh]\n\tadd %[m0], r0\n\tadc %[m1], r1\n\tadc %[m2], %[z]\n\t"             \
+    "mul %[wh], %[xl]\n\tadd %[m0], r0\n\tadc %[m1], r1\n\tadc %[m2], %[z]\n\t"             \
+    "mul %[wl], %[xl]\n\tadd %[l0], r1\n\tadc %[l1], %[z]\n\t"
+static uint32_t dot_w16(const uint16_t *a, const uint16_t **w, uint8_t n) {
+    uint8_t h0, h1, h2, m0, m1, m2, l0, l1, zero, xl, xh, wl, wh;
+    const uint16_t *pw = *w;
     __asm__ volatile(
-        "clr %[l0]\n\tclr %[l1]\n\tclr %[l2]\n\tclr %[h0]\n\tclr %[h1]\n\tclr %[h2]\n\t"
-        "clr %[z]\n\t"
+        "clr %[h0]\n\tclr %[h1]\n\tclr %[h2]\n\tclr %[m0]\n\tclr %[m1]\n\tclr %[m2]\n\t"
+        "clr %[l0]\n\tclr %[l1]\n\tclr %[z]\n\t"
         "lsr %[n]\n\t"
-        "brcc 2f\n\t" MAC16
+        "brcc 2f\n\t" MACW
         "2:\n\t"
         "tst %[n]\n\t"
         "breq 3f\n"
-        "1:\n\t" MAC16 MAC16
+        "1:\n\t" MACW MACW
         "dec %[n]\n\t"
         "brne 1b\n"
         "3:\n\t"
         "clr r1\n"
-        : [l0] "=&r"(l0), [l1] "=&r"(l1), [l2] "=&r"(l2), [h0] "=&r"(h0), [h1] "=&r"(h1),
-          [h2] "=&r"(h2), [z] "=&r"(zero), [lo] "=&r"(lo), [hi] "=&r"(hi), [vw] "=&r"(vw),
-          [pa] "+e"(a), "+z"(pw), [n] "+r"(n)
+        : [h0] "=&r"(h0), [h1] "=&r"(h1), [h2] "=&r"(h2), [m0] "=&r"(m0), [m1] "=&r"(m1),
+          [m2] "=&r"(m2), [l0] "=&r"(l0), [l1] "=&r"(l1), [z] "=&r"(zero), [xl] "=&r"(xl),
+          [xh] "=&r"(xh), [wl] "=&r"(wl), [wh] "=&r"(wh), [pa] "+e"(a), "+z"(pw), [n] "+r"(n)
         :
         : "r0", "memory");
     *w = pw;
-    return (((uint32_t)l2 << 16) | ((uint16_t)l1 << 8) | l0) +
-           ((((uint32_t)h2 << 16) | ((uint16_t)h1 << 8) | h0) << 8);
+    return ((((uint32_t)h2 << 16) | ((uint16_t)h1 << 8) | h0) << 8) +
+           (((uint32_t)m2 << 16) | ((uint16_t)m1 << 8) | m0) + (((uint16_t)l1 << 8) | l0);
 }
 
 #define MAC8                                                                                \
@@ -93,10 +97,10 @@ static uint32_t dot_8(const uint8_t *a, const uint8_t **w, uint8_t n) {
     return ((uint32_t)a2 << 16) | ((uint16_t)a1 << 8) | a0;
 }
 #else
-static uint32_t dot_16(const uint16_t *a, const uint8_t **w, uint8_t n) {
+static uint32_t dot_w16(const uint16_t *a, const uint16_t **w, uint8_t n) {
     uint32_t acc = 0;
-    const uint8_t *p = *w;
-    while (n--) acc += (uint32_t)*a++ * *p++;
+    const uint16_t *p = *w;
+    while (n--) acc += ((uint32_t)*a++ * *p++) >> 8; /* what the AVR's byte sums give */
     *w = p;
     return acc;
 }
@@ -126,17 +130,19 @@ static uint8_t activate(int32_t acc, uint8_t shift, uint16_t m) {
 }
 
 /* The network's output before clipping. The sums are unsigned; 128 times the sum of the
- * inputs (the weights' offset) comes off each row's, modulo 2^32. */
+ * inputs (the weights' offset, over 256 in the first layer) comes off each row's, modulo
+ * 2^32. */
 static float forward(void) {
     uint8_t l, r, cur = 0;
     uint16_t i;
     uint32_t total = 0;
     const mlp_layer *L = &layers[0];
-    const uint8_t *w = L->w;
+    const uint16_t *w0 = (const uint16_t *)L->w;
+    const uint8_t *w;
     for (i = 0; i < MLP_INPUTS; i++) total += x[i];
     total <<= 7;
     for (r = 0; r < L->n_out; r++) {
-        int32_t acc = (int32_t)(dot_16(x, &w, L->n_in) - total + (uint32_t)CTL_RDL(L->c[r]));
+        int32_t acc = (int32_t)(dot_w16(x, &w0, L->n_in) - total + (uint32_t)CTL_RDL(L->c[r]));
         h[0][r] = activate(acc, CTL_RDU8(L->sh[r]), CTL_RDU16(L->m[r]));
     }
     for (l = 1; l <= MLP_N_LAYERS; l++) { /* then the activations; the last is the head */
