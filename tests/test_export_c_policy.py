@@ -36,13 +36,20 @@ from ballbeam_env.rollout import run_episode
 from controllers import make_controller
 from controllers.ppo import POLICY_FORMAT, ObsLayout
 
-ACTION_TOLERANCE = 0.02
-"""|Δa| allowed between the C and the Python policy on the same observations: 8 Timer1 ticks
-(0.0025 each), 1 % of the action's range. Its sources are the int8 weights (a row's step is
-1/254 of its largest weight), the Q7 activations (±1/254) and the tanh table (steps of 1/128 of
-the pre-activation); in float, the weights alone move the stand-in policy's action by up to
-0.005 and the activations by 0.004. Measured worst over an episode: 0.009 for the stand-in
-plain policy of the shipped size, ~0.01 for the random networks here."""
+ACTION_TOLERANCE = 0.01
+"""|Δa| allowed between the C and the Python policy on the same observations: 4 Timer1 ticks
+(0.0025 each), 0.5 % of the action's range. Its sources are the int8 weights after the first
+layer (a row's step is 1/254 of its largest weight), the Q7 activations (±1/254) and the tanh
+table (steps of 1/128 of the pre-activation); the first layer's int16 weights add ~1e-4.
+Measured worst over an episode: 0.0062 for the shipped ``ppo`` on its own square episode,
+0.0039 for the random network here, 0.0078 for the cancelling one (int8 first-layer weights:
+0.044, 0.0041, 0.022)."""
+
+GAIN_TOLERANCE = 0.01
+"""The least-squares slope of the C's action error against the Python's action, allowed: a
+change of the policy's gain. int8 first-layer weights that cancel over the frames gave 5 % on
+the shipped ``ppo`` (its square score 18 % worse) and 3 % on the cancelling network here; the
+int16 weights give 0.2-0.6 %."""
 
 
 # --- a policy file without torch: torch's zip-of-pickle format, written by hand --------------
@@ -106,11 +113,17 @@ def write_policy(
 
 
 def random_policy(
-    path: Path, seed: int = 1, base: str | None = None, residual_scale: float = 0.0
+    path: Path,
+    seed: int = 1,
+    base: str | None = None,
+    residual_scale: float = 0.0,
+    cancelling: float = 0.0,
 ) -> Path:
     """A random tanh actor [32, 32] on 16 stacked sensor observations (with, for a residual
     policy, the base's action as a 7th value a frame), statistics like a trained policy's
-    (the validity flag's variance ~1e-6, as a run on valid readings gives)."""
+    (the validity flag's variance ~1e-6, as a run on valid readings gives). ``cancelling``
+    adds to the first layer weights ``cancelling`` times larger whose sum over a value's 16
+    frames is zero, as a trained policy's may be: on nearly equal frames they cancel."""
     rng = np.random.default_rng(seed)
     layout = ObsLayout("sensor", 6, 16, append_action=False, base=base,
                        residual_scale=residual_scale)  # fmt: skip
@@ -122,6 +135,10 @@ def random_policy(
     layers, n_in = [], layout.size
     for n_out in (32, 32):
         w = rng.normal(0.0, 1.0 / np.sqrt(n_in), (n_out, n_in))
+        if not layers and cancelling:
+            shape = (n_out, layout.n_stack, layout.frame_dim)
+            z = rng.normal(0.0, cancelling / np.sqrt(n_in), shape)
+            w += (z - z.mean(axis=1, keepdims=True)).reshape(n_out, n_in)
         layers.append((w, rng.normal(0.0, 0.1, n_out)))
         n_in = n_out
     head = (rng.normal(0.0, 0.5 / np.sqrt(n_in), (1, n_in)), np.array([0.02]))
@@ -173,20 +190,43 @@ def plain(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     return policy, root / "c"
 
 
-def test_plain_policy_acts_as_the_python_within_its_quantisation(plain):
-    """Over a whole episode of observations (lqr_fast's on the square test, where the ball
-    stays on the beam) the C policy's actions are the Python policy's within the tolerance."""
-    policy, folder = plain
+def _assert_acts_as_python(policy: str, folder: Path, controller: str = "lqr_fast") -> None:
+    """Over a whole episode of observations (``controller``'s on the square test) the C
+    policy's actions are the Python policy's within the tolerance, with its gain."""
     subprocess.run(["make", "-C", str(folder), "host"], check=True, capture_output=True)
+    frames = _frames(controller)
+    assert len(frames) == 1500
+    recorded = np.array([a for _, _, a in frames])
+    python = _replay(policy, frames) + recorded
+    c = _replay(f"c:{folder}", frames) + recorded
+    assert np.ptp(python) > 0.5  # the policy's actions span the range: a real check
+    assert np.max(np.abs(c - python)) <= ACTION_TOLERANCE
+    assert abs(np.polyfit(python, c - python, 1)[0]) <= GAIN_TOLERANCE
+
+
+def test_plain_policy_acts_as_the_python_within_its_quantisation(plain):
+    """lqr_fast's observations keep the ball on the beam whatever the random policy does."""
+    policy, folder = plain
     card = json.loads((folder / "controller.json").read_text())
     assert card["parts"] == ["mlp"]
     assert card["mlp"]["layers"] == [32, 32, 1]
-    frames = _frames("lqr_fast")
-    assert len(frames) == 1500
-    python = _replay(str(policy), frames) + np.array([a for _, _, a in frames])
-    c = _replay(f"c:{folder}", frames) + np.array([a for _, _, a in frames])
-    assert np.ptp(python) > 0.5  # the random policy's actions span the range: a real check
-    assert np.max(np.abs(c - python)) <= ACTION_TOLERANCE
+    _assert_acts_as_python(str(policy), folder)
+
+
+def test_cancelling_first_layer_keeps_its_gain(tmp_path):
+    """First-layer weights 8 times larger whose sums over a value's frames are zero: on the
+    nearly equal frames they cancel, and per-row int8 rounding of them changed the network's
+    gain by 3 % (|Δa| 0.022); the int16 first layer keeps both within tolerance."""
+    _tools()
+    policy = random_policy(tmp_path / "cancelling.zip", cancelling=8.0)
+    _assert_acts_as_python(str(policy), export_c(str(policy), tmp_path / "c"))
+
+
+def test_shipped_ppo_acts_as_the_python_within_its_quantisation(tmp_path):
+    """The shipped policy on its own square episode (its first-layer weights cancel over the
+    frames: ~25 % of their absolute sum is left)."""
+    _tools()
+    _assert_acts_as_python("ppo", export_c("ppo", tmp_path / "c"), controller="ppo")
 
 
 def test_plain_policy_fits_the_uno(plain, tmp_path):
