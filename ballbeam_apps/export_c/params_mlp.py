@@ -306,11 +306,14 @@ def mlp_definitions(policy: Any) -> tuple[list[str], list[str], dict[str, Any]]:
 def residual_budget(spec: MLPSpec) -> str:
     """Why a residual policy (an LQR and a network) does not fit the ATmega328P, in numbers."""
     macs = spec.multiply_adds
+    first = int(spec.layers[0][0].size)
+    cycles = math.ceil((30 * first + 11 * (macs - first)) / 1000)
     return (
         f"a residual policy is lqr_fast and a network of {macs} multiply-adds: lqr_fast's "
         "worst step alone takes 144 909 of the 160 000 cycles a step may take and its update "
-        "clocks ~800 of the 1 536 bytes of RAM, and the network adds "
-        f"~{math.ceil(macs * 20 / 1000)} k cycles and its history and activations (the "
-        "residual of 11 328 multiply-adds measured 382 983 cycles and 1 739 bytes); export a "
-        "plain policy (no base controller)"
+        f"clocks ~800 of the 1 536 bytes of RAM, and the network adds ~{cycles} k cycles "
+        f"(~30 a multiply-add in its int16 first layer, ~11 after it), {2 * first} bytes of "
+        "first-layer weights and its history and activations (the residual of 11 328 "
+        "multiply-adds, with an int8 first layer, measured 382 983 cycles and 1 739 bytes); "
+        "export a plain policy (no base controller)"
     )
