@@ -5,7 +5,7 @@ The policies are written here, in the card format a training run writes (a stabl
 random weights and ``VecNormalize``-like statistics: 16 stacked frames of the 6-value sensor
 observation, the actor 96-32-32-1 tanh, the architecture of the shipped plain policy. The C
 is checked against the Python controller that ``make_controller`` builds from the same file,
-and on the AVR with avr-size and simavr.
+and on the AVR with avr-size and simavr; so is the shipped ``ppo``, on its own episode.
 """
 
 from __future__ import annotations
