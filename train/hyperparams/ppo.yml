@@ -19,6 +19,7 @@ BallBeam-v0:
     precise_scale: 0.005
     tilt: 0.05
     smooth: 0.05
+    terminal: 30.0          # once, when the ball is lost: ~20 steps of full reward
   normalize:
     norm_obs: true
     norm_reward: true
