@@ -24,13 +24,16 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from ballbeam_env.bench_file import BenchFile, resolve_bench
 from ballbeam_env.callbacks import check_installed
 from ballbeam_env.checks import choice, flag, mapping, positive_int, real, real_array
+from ballbeam_env.env_frame import TERMINATIONS as _TERMINATIONS
 from ballbeam_env.env_frame import CompiledFrame
 from ballbeam_env.env_observe import Observations
+from ballbeam_env.frame_kernel import ENDED_LEFT_BEAM, ENDED_LEFT_TRAVEL
 from ballbeam_env.params import bench_params
 from ballbeam_env.physics import BallBeamPhysics, asset_path
 from ballbeam_env.randomization import Randomization, draw_plant, sensor_unit_info
 from ballbeam_env.references import REFERENCE_NAMES, Reference, make_reference
 from ballbeam_env.rewards import RewardWeights, reward, tolerance
+from ballbeam_env.sensor_kernel import STATUS_NAMES
 from ballbeam_env.sensors import SensorPair, SensorParams
 from ballbeam_env.servo import ServoModel, ServoParams
 from ballbeam_env.srv02 import SRV02Model, SRV02Params
@@ -488,7 +491,7 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
         """Before the frame's physics: the UFPA bench samples its windows at the start of the
         frame, the servo is commanded, the rolling resistance set. ``value``: a checked action."""
         if self._compiled is not None:  # the same, compiled (sampling commutes with the rest)
-            self._obs_raw = self._sample_at(self._compiled.before(value))
+            self._obs_raw = self._compiled.begin(value)
             return value
         # The UFPA bench: the windows at the start of this frame; the BB01: the DAQ at its end.
         self._obs_raw = self._sample() if self._sense_first else None
@@ -527,14 +530,36 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
         self, value: float
     ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """:meth:`_end_frame` of the compiled frame (the UFPA bench, no linkage, sampled at the
-        frame's start), its calls inlined: the same values and the same info, key for key."""
+        frame's start): the read-outs, reading, observation, reward and termination in one
+        compiled call (``CompiledFrame.end``); the same values and the same info, key for key."""
         raw, self._obs_raw = self._obs_raw, None
         t = float(self.data.time)
         x_ref = self._x_ref = self.reference(t)
-        x, v, theta, rate, on_beam, warned = self._compiled.after()  # type: ignore[union-attr]
-        obs, readings = self._observe(raw, last_action=value, state=(x, v, theta, rate))
+        (
+            obs,
+            x,
+            theta,
+            range_left,
+            range_right,
+            x_fused,
+            valid,
+            status,
+            tracking,
+            tilt,
+            smooth,
+            total,
+            ended,
+            warned,
+        ) = self._compiled.end(raw, x_ref, value, self._last_action)  # type: ignore[union-attr]
+        readings: dict[str, Any] = {
+            "range_left": range_left,
+            "range_right": range_right,
+            "x_fused": x_fused,
+            "reading_valid": valid,
+        }
+        if status:  # say why, as the firmware's validity logic sees it
+            readings["reading_status"] = STATUS_NAMES[status]
         self._last_readings = readings
-        total, parts = reward(self.reward_weights, x - x_ref, value, self._last_action)
         self._last_action = value
         theta_cmd = self._theta_cmd = value * self.command_limit
         info: dict[str, Any] = {
@@ -546,10 +571,17 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
             "action_clipped": self._action_clipped,
             **readings,
         }
-        if self.sensor_kind != "ideal" and not self._track:
+        if self.sensor_kind != "ideal":
             self._add_sensor_faults(info)
-        info.update(parts)
-        terminated, truncated = self._episode_end(info, x, on_beam, warned)
+        info["reward_tracking"] = tracking
+        info["reward_tilt"] = tilt
+        info["reward_smooth"] = smooth
+        terminated = truncated = False
+        if ended:
+            terminated, info["termination"] = True, _TERMINATIONS[ended]
+        if warned:
+            truncated, info["truncation"] = True, "physics_warning"
+            info["physics_warnings"] = self.physics.warnings()
         if self.render_mode == "human":
             self.render()
         return obs, total, terminated, truncated, info
@@ -560,9 +592,9 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
         """(terminated, truncated), saying why in ``info``."""
         terminated, truncated = False, False
         if not on_beam:
-            terminated, info["termination"] = True, "ball_left_beam"
+            terminated, info["termination"] = True, _TERMINATIONS[ENDED_LEFT_BEAM]
         elif abs(x) > self.physics.params.sensed_travel:
-            terminated, info["termination"] = True, "ball_left_sensed_travel"
+            terminated, info["termination"] = True, _TERMINATIONS[ENDED_LEFT_TRAVEL]
         if warned:
             truncated, info["truncation"] = True, "physics_warning"
             info["physics_warnings"] = self.physics.warnings()

@@ -3,15 +3,27 @@ beam): the views and constants :mod:`ballbeam_env.frame_kernel` needs, bound onc
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
-from ballbeam_env.frame_kernel import after_frame, before_frame, geometry
+from ballbeam_env import frame_kernel as fk
 from ballbeam_env.physics import _BELOW_SEAT_TOLERANCE
+from ballbeam_env.rewards import tolerance
 from ballbeam_env.servo import ServoModel
 
-__all__ = ["CompiledFrame"]
+__all__ = ["TERMINATIONS", "CompiledFrame"]
+
+TERMINATIONS = {
+    fk.ENDED_LEFT_BEAM: "ball_left_beam",
+    fk.ENDED_LEFT_TRAVEL: "ball_left_sensed_travel",
+}
+"""``info["termination"]`` for each of the frame kernel's termination codes."""
+
+_VALUE_AT_MARGIN = tolerance.__defaults__[0]  # type: ignore[index]
+"""``rewards.tolerance``'s value at the margin, as ``rewards.reward`` uses it (its default)."""
+_MODES = {"sensor": fk.OBS_SENSOR, "state": fk.OBS_STATE, "adc": fk.OBS_ADC}
 
 
 class CompiledFrame:
@@ -32,10 +44,15 @@ class CompiledFrame:
             servo._params,  # noqa: SLF001 - its parameters in the model's numeric
         )
         self._warnings = physics._warning_counts  # noqa: SLF001
-        self._geo = geometry(physics, servo._actuator, _BELOW_SEAT_TOLERANCE)  # noqa: SLF001
+        self._geo = fk.geometry(physics, servo._actuator, _BELOW_SEAT_TOLERANCE)  # noqa: SLF001
         self._body_mass = physics.model.body_mass
         self._command_of: object = None
         self._command = np.zeros(5)
+        self._sharp = env.sensor_kind != "ideal"
+        self._mode = _MODES[env.obs_mode]
+        self._obs_shape = env.observation_space.shape
+        self._weights_of: object = None
+        self._weights = np.zeros(7)
 
     @staticmethod
     def applies(env: Any) -> bool:
@@ -45,11 +62,8 @@ class CompiledFrame:
             type(env.servo) is ServoModel and env.physics.linkage is None and env._sense_first  # noqa: SLF001
         )
 
-    def before(self, value: float) -> float:
-        """Command the servo with the checked action ``value`` and set the rolling resistance;
-        the ball's x for the sensors, m (clamped to the end stops)."""
-        env = self._env
-        params = env.servo.params
+    def _servo_command(self) -> np.ndarray:
+        params = self._env.servo.params
         if params is not self._command_of:  # set_params (randomisation) gives a new object
             self._command[:] = (
                 params.us_per_deg,
@@ -59,8 +73,14 @@ class CompiledFrame:
                 float(bool(params.frame_hold)),
             )
             self._command_of = params
+        return self._command
+
+    def before(self, value: float) -> float:
+        """Command the servo with the checked action ``value`` and set the rolling resistance;
+        the ball's x for the sensors, m (clamped to the end stops)."""
+        env = self._env
         qpos, qvel, xfrc, eq_active, ctrl, state, servo_params = self._before
-        return before_frame(
+        return fk.before_frame(
             qpos,
             qvel,
             xfrc,
@@ -71,12 +91,102 @@ class CompiledFrame:
             self._geo,
             self._data.time,
             value * env.command_limit,
-            self._command,
+            self._servo_command(),
             self._body_mass,
             env.rolling_resistance,
+        )
+
+    def begin(self, value: float) -> np.ndarray | float:
+        """:meth:`before`, then what the sensors give at the frame's start (``env._sample_at``):
+        the Sharp pair's windows in one compiled call with it."""
+        env = self._env
+        if not self._sharp:
+            return env._sample_at(self.before(value))  # noqa: SLF001
+        pair = env.sensors
+        # The windows are read within this step: one buffer serves every step, except where
+        # they are the observation itself (obs_mode="adc"), which must be a fresh array.
+        if self._mode == fk.OBS_ADC:
+            windows = np.empty(env._windows.shape, np.uint8)  # noqa: SLF001
+        else:
+            windows = env._windows  # noqa: SLF001
+        now = self._data.time
+        qpos, qvel, xfrc, eq_active, ctrl, state, servo_params = self._before
+        # noqa: SLF001 - the pair's history, held outputs and draws (SensorPair._fill's)
+        x, n_hist, sensor, k = fk.begin_frame(
+            qpos,
+            qvel,
+            xfrc,
+            eq_active,
+            ctrl,
+            state,
+            servo_params,
+            self._geo,
+            now,
+            value * env.command_limit,
+            self._servo_command(),
+            self._body_mass,
+            env.rolling_resistance,
+            windows,
+            pair._runs,  # noqa: SLF001
+            pair._kernel_params,  # noqa: SLF001
+            pair._knots,  # noqa: SLF001
+            pair._hist_t,  # noqa: SLF001
+            pair._hist_x,  # noqa: SLF001
+            pair._n_hist,  # noqa: SLF001
+            pair._last_t,  # noqa: SLF001
+            pair._held,  # noqa: SLF001
+            pair._draw_base,  # noqa: SLF001
+            pair._draw_normals,  # noqa: SLF001
+            pair._draw_heights,  # noqa: SLF001
+        )
+        if n_hist < 0:  # not _adc_windows_into's common case: its own path
+            return pair._adc_windows_into(now, x, windows)  # noqa: SLF001
+        pair._n_hist, pair._last_t = n_hist, now  # noqa: SLF001
+        if sensor >= 0:  # a sensor's next block of random draws, then the rest of the windows
+            pair._draws(sensor, k)  # noqa: SLF001
+            pair._fill(windows.reshape(-1), now, pair._runs)  # noqa: SLF001
+        return windows
+
+    def end(self, raw: np.ndarray | float, x_ref: float, value: float, last_action: float) -> tuple:
+        """(observation, x, θ, range_left, range_right, x_fused, reading_valid, status,
+        reward_tracking, reward_tilt, reward_smooth, reward, termination code, warned) after the
+        frame's physics, for the sensors' ``raw`` (from :meth:`begin`)."""
+        env = self._env
+        weights = env.reward_weights
+        if weights is not self._weights_of:
+            self._weights[:] = (
+                weights.tracking,
+                weights.tilt,
+                weights.smooth,
+                weights.tracking_bound,
+                weights.tracking_margin,
+                _VALUE_AT_MARGIN,
+                2.0,  # the square (frame_kernel.RW_SQUARE)
+            )
+            self._weights_of = weights
+        if isinstance(raw, np.ndarray):
+            windows, ideal_x = raw, math.nan
+        else:
+            windows, ideal_x = env._windows, float(raw)  # noqa: SLF001
+        obs = raw if self._mode == fk.OBS_ADC else np.empty(self._obs_shape, np.float32)
+        qpos, qvel = self._before[0], self._before[1]
+        return obs, *fk.end_frame(
+            qpos,
+            qvel,
+            self._warnings,
+            self._geo,
+            windows,
+            env.sensors.range_lut,
+            ideal_x,
+            self._weights,
+            obs,
+            self._mode,
+            x_ref,
+            value,
+            last_action,
         )
 
     def after(self) -> tuple[float, float, float, float, bool, bool]:
         """(x, ẋ, θ, θ̇, ball on the beam, any MuJoCo warning) after the frame's physics."""
         qpos, qvel = self._before[0], self._before[1]
-        return after_frame(qpos, qvel, self._warnings, self._geo)
+        return fk.after_frame(qpos, qvel, self._warnings, self._geo)

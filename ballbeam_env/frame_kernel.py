@@ -23,6 +23,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ballbeam_env import sensor_kernel as sk
 from ballbeam_env import servo_kernel as k
 
 __all__ = ["GEO_FIELDS", "after_frame", "before_frame", "geometry"]
@@ -46,6 +47,8 @@ GEO_FIELDS = (
     "gravity",
     "hold_eq",
     "actuator",
+    "sensed_travel",
+    "centre_range",
 )
 (
     BEAM_QPOS,
@@ -66,6 +69,8 @@ GEO_FIELDS = (
     GRAVITY,
     HOLD_EQ,
     ACTUATOR,
+    SENSED_TRAVEL,
+    CENTRE_RANGE,
 ) = range(len(GEO_FIELDS))
 
 _RAD_TO_DEG = 180.0 / math.pi  # CPython's math.degrees: x · (180/π)
@@ -93,6 +98,8 @@ def geometry(physics: object, actuator: int, below_seat: float) -> np.ndarray:
         "gravity": p.gravity,
         "hold_eq": physics._hold_eq,  # type: ignore[attr-defined]  # noqa: SLF001
         "actuator": actuator,
+        "sensed_travel": p.sensed_travel,
+        "centre_range": p.sensor_face_x - p.ball.radius,  # as SensorPair's
     }
     return np.array([float(values[name]) for name in GEO_FIELDS])
 
@@ -186,3 +193,167 @@ def after_frame(
     theta = qpos[int(g[BEAM_QPOS])]
     rate = qvel[int(g[BEAM_DOF])]
     return x, _ball_velocity(qpos, qvel, g), theta, rate, on_beam, warned
+
+
+# --- the whole frame around the physics (BallBeamEnv's compiled step) ---------------------------
+# The reward's parameters, one vector (RewardWeights' fields, rewards.tolerance's value at the
+# margin) and the exponent 2.0 of its Gaussian: CPython's ``v ** 2`` is libm's pow(v, 2.0),
+# which differs from v·v in the last bit for about 0.1 % of values; a constant exponent would
+# let LLVM fold it into v·v, one read from this vector stays a call of pow.
+(RW_TRACKING, RW_TILT, RW_SMOOTH, RW_BOUND, RW_MARGIN, RW_AT_MARGIN, RW_SQUARE) = range(7)
+OBS_SENSOR, OBS_STATE, OBS_ADC = 0, 1, 2
+"""``mode`` of :func:`end_frame`: which observation it writes (``adc``: none, the windows are)."""
+ENDED_NO, ENDED_LEFT_BEAM, ENDED_LEFT_TRAVEL = 0, 1, 2
+""":func:`end_frame`'s termination code: none, ``ball_left_beam``, ``ball_left_sensed_travel``."""
+
+
+@njit(cache=True)
+def begin_frame(
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    xfrc: np.ndarray,
+    eq_active: np.ndarray,
+    ctrl: np.ndarray,
+    state: np.ndarray,
+    params: np.ndarray,
+    g: np.ndarray,
+    now: float,
+    theta_cmd: float,
+    command: np.ndarray,
+    body_mass: np.ndarray,
+    rolling_resistance: float,
+    windows: np.ndarray,
+    runs: np.ndarray,
+    sensor_params: np.ndarray,
+    knots: np.ndarray,
+    hist_t: np.ndarray,
+    hist_x: np.ndarray,
+    n_hist: int,
+    last_t: float,
+    held: np.ndarray,
+    draw_base: np.ndarray,
+    normals: np.ndarray,
+    heights: np.ndarray,
+) -> tuple[float, int, int, int]:
+    """:func:`before_frame`, then the Sharp pair's windows at ``now`` for the ball's x.
+
+    The pair's sampling is ``SensorPair._adc_windows_into`` (the position recorded in its
+    history, then :func:`~ballbeam_env.sensor_kernel.fill_samples` into ``windows``).
+
+    Returns
+    -------
+    (x, n_hist, sensor, k)
+        The ball's x (clamped); the history's new length, or −1 when the position was not
+        recorded (not the common case of a later time, room left and a valid x: the caller
+        records it and fills the windows itself); (sensor, k) as ``fill_samples`` (sensor ≥ 0:
+        the windows are incomplete until that update's draws are made).
+    """
+    x = before_frame(
+        qpos,
+        qvel,
+        xfrc,
+        eq_active,
+        ctrl,
+        state,
+        params,
+        g,
+        now,
+        theta_cmd,
+        command,
+        body_mass,
+        rolling_resistance,
+    )
+    if not (now > last_t and n_hist < hist_t.shape[0] and abs(x) <= g[END_STOP_X]):
+        return x, -1, -1, 0
+    hist_t[n_hist] = now
+    hist_x[n_hist] = x
+    n_hist += 1
+    sensor, k = sk.fill_samples(
+        windows.reshape(windows.size),
+        now,
+        runs,
+        sensor_params,
+        knots,
+        (hist_t, hist_x, n_hist),
+        (held, draw_base, normals, heights),
+    )
+    return x, n_hist, sensor, k
+
+
+@njit(cache=True)
+def _tolerance(x: float, w: np.ndarray) -> float:
+    # rewards.tolerance, the same operations (the square: see RW_SQUARE).
+    d = abs(x) - w[RW_BOUND]
+    if d <= 0.0:
+        return 1.0
+    scale = math.sqrt(-2.0 * math.log(w[RW_AT_MARGIN]))
+    return math.exp(-0.5 * (d * scale / w[RW_MARGIN]) ** w[RW_SQUARE])
+
+
+@njit(cache=True)
+def end_frame(
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    warnings: np.ndarray,
+    g: np.ndarray,
+    windows: np.ndarray,
+    lut: np.ndarray,
+    ideal_x: float,
+    w: np.ndarray,
+    obs: np.ndarray,
+    mode: int,
+    x_ref: float,
+    value: float,
+    last_action: float,
+) -> tuple[float, float, float, float, float, float, int, float, float, float, float, int, bool]:
+    """After the frame's physics: the read-outs, the firmware's reading of ``windows`` (or, for
+    ideal sensors, ``ideal_x``'s true distances when ``ideal_x`` is finite), the observation
+    written into ``obs`` (``mode``), the reward (``rewards.reward``) and the termination.
+
+    Returns
+    -------
+    (x, θ, range_left, range_right, x_fused, reading_valid, status, reward_tracking,
+    reward_tilt, reward_smooth, reward, ended, warned)
+        Ranges in m; ``status`` as :func:`~ballbeam_env.sensor_kernel.read_windows`; ``ended``
+        a termination code (``ENDED_*``); ``warned``: a MuJoCo warning.
+    """
+    x, v, theta, rate, on_beam, warned = after_frame(qpos, qvel, warnings, g)
+    if math.isfinite(ideal_x):  # SensorPair.distances_mm; the true x fused, always valid
+        range_left = (g[CENTRE_RANGE] + ideal_x) * 1e3 * 1e-3
+        range_right = (g[CENTRE_RANGE] - ideal_x) * 1e3 * 1e-3
+        x_fused, status = ideal_x, 0
+    else:
+        left_mm, right_mm, status, x_fused = sk.read_windows(windows, lut)
+        range_left, range_right = left_mm * 1e-3, right_mm * 1e-3
+    valid = 1.0 if status == 0 else 0.0
+    if mode == OBS_SENSOR:
+        obs[0], obs[1], obs[2] = range_left, range_right, x_fused
+        obs[3], obs[4], obs[5] = valid, x_ref, value
+    elif mode == OBS_STATE:
+        obs[0], obs[1], obs[2], obs[3], obs[4] = x, v, theta, rate, x_ref
+    # rewards.reward
+    tracking = w[RW_TRACKING] * _tolerance(x - x_ref, w)
+    tilt = w[RW_TILT] * (1.0 - value * value)
+    change = 0.5 * (value - last_action)
+    smooth = w[RW_SMOOTH] * (1.0 - change * change)
+    total = tracking + tilt + smooth
+    ended = ENDED_NO
+    if not on_beam:
+        ended = ENDED_LEFT_BEAM
+    elif abs(x) > g[SENSED_TRAVEL]:
+        ended = ENDED_LEFT_TRAVEL
+    return (
+        x,
+        theta,
+        range_left,
+        range_right,
+        x_fused,
+        valid,
+        status,
+        tracking,
+        tilt,
+        smooth,
+        total,
+        ended,
+        warned,
+    )

@@ -36,9 +36,13 @@ def _same(a: object, b: object) -> None:
 
 @pytest.mark.parametrize("obs_mode", ["sensor", "adc", "state"])
 @pytest.mark.parametrize("randomize", [False, True])
-@pytest.mark.parametrize("servo", ["gs5515mg", "ideal"])
-def test_compiled_frame_equals_python(obs_mode: str, randomize: bool, servo: str) -> None:
-    kwargs = {"obs_mode": obs_mode, "randomize": randomize, "servo": servo}
+@pytest.mark.parametrize(
+    ("servo", "sensor"), [("gs5515mg", "sharp"), ("ideal", "sharp"), ("gs5515mg", "ideal")]
+)
+def test_compiled_frame_equals_python(
+    obs_mode: str, randomize: bool, servo: str, sensor: str
+) -> None:
+    kwargs = {"obs_mode": obs_mode, "randomize": randomize, "servo": servo, "sensor": sensor}
     compiled, python = BallBeamEnv(**kwargs), BallBeamEnv(**kwargs)
     assert compiled._compiled is not None
     python._compiled = None  # the Python path
