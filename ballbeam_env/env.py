@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import mujoco
@@ -535,22 +535,17 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
         raw, self._obs_raw = self._obs_raw, None
         t = float(self.data.time)
         x_ref = self._x_ref = self.reference(t)
-        (
-            obs,
-            x,
-            theta,
-            range_left,
-            range_right,
-            x_fused,
-            valid,
-            status,
-            tracking,
-            tilt,
-            smooth,
-            total,
-            ended,
-            warned,
-        ) = self._compiled.end(raw, x_ref, value, self._last_action)  # type: ignore[union-attr]
+        obs, out = self._compiled.end(raw, x_ref, value, self._last_action)  # type: ignore[union-attr]
+        return self._compiled_result(obs, t, x_ref, value, out)
+
+    def _compiled_result(
+        self, obs: np.ndarray, t: float, x_ref: float, value: float, out: Sequence[Any]
+    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """The step's result from ``frame_kernel.end_frame``'s values ``out`` (its tuple, or a
+        row of them as floats: ``ballbeam_env.vector`` batches the kernel): the env's state for
+        the next step, the info, the episode's end."""
+        x, theta, range_left, range_right, x_fused, valid, status = out[:7]
+        tracking, tilt, smooth, total, ended, warned = out[7:]
         readings: dict[str, Any] = {
             "range_left": range_left,
             "range_right": range_right,
@@ -558,7 +553,7 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
             "reading_valid": valid,
         }
         if status:  # say why, as the firmware's validity logic sees it
-            readings["reading_status"] = STATUS_NAMES[status]
+            readings["reading_status"] = STATUS_NAMES[int(status)]
         self._last_readings = readings
         self._last_action = value
         theta_cmd = self._theta_cmd = value * self.command_limit

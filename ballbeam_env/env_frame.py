@@ -34,7 +34,9 @@ class CompiledFrame:
         data = physics.data
         self._env = env
         self._data = data
-        self._before = (
+        self._warnings = physics._warning_counts  # noqa: SLF001
+        self._geo = fk.geometry(physics, servo._actuator, _BELOW_SEAT_TOLERANCE)  # noqa: SLF001
+        self._servo = (
             data.qpos,
             data.qvel,
             data.xfrc_applied,
@@ -42,9 +44,11 @@ class CompiledFrame:
             data.ctrl,
             servo._state,  # noqa: SLF001 - the servo's state in userdata
             servo._params,  # noqa: SLF001 - its parameters in the model's numeric
+            self._geo,
         )
-        self._warnings = physics._warning_counts  # noqa: SLF001
-        self._geo = fk.geometry(physics, servo._actuator, _BELOW_SEAT_TOLERANCE)  # noqa: SLF001
+        """frame_kernel.before_frame's first arguments."""
+        self._pair: tuple = ()
+        self._pair_of: tuple = (None, None)
         self._body_mass = physics.model.body_mass
         self._command_of: object = None
         self._command = np.zeros(5)
@@ -62,7 +66,8 @@ class CompiledFrame:
             type(env.servo) is ServoModel and env.physics.linkage is None and env._sense_first  # noqa: SLF001
         )
 
-    def _servo_command(self) -> np.ndarray:
+    def servo_command(self) -> np.ndarray:
+        """The servo's command parameters in ``frame_kernel.before_frame``'s layout."""
         params = self._env.servo.params
         if params is not self._command_of:  # set_params (randomisation) gives a new object
             self._command[:] = (
@@ -75,23 +80,31 @@ class CompiledFrame:
             self._command_of = params
         return self._command
 
+    def reward_vector(self) -> np.ndarray:
+        """The env's reward weights in ``frame_kernel``'s layout (``RW_*``)."""
+        weights = self._env.reward_weights
+        if weights is not self._weights_of:
+            self._weights[:] = (
+                weights.tracking,
+                weights.tilt,
+                weights.smooth,
+                weights.tracking_bound,
+                weights.tracking_margin,
+                _VALUE_AT_MARGIN,
+                2.0,  # the square (frame_kernel.RW_SQUARE)
+            )
+            self._weights_of = weights
+        return self._weights
+
     def before(self, value: float) -> float:
         """Command the servo with the checked action ``value`` and set the rolling resistance;
         the ball's x for the sensors, m (clamped to the end stops)."""
         env = self._env
-        qpos, qvel, xfrc, eq_active, ctrl, state, servo_params = self._before
         return fk.before_frame(
-            qpos,
-            qvel,
-            xfrc,
-            eq_active,
-            ctrl,
-            state,
-            servo_params,
-            self._geo,
+            *self._servo,
             self._data.time,
             value * env.command_limit,
-            self._servo_command(),
+            self.servo_command(),
             self._body_mass,
             env.rolling_resistance,
         )
@@ -109,35 +122,21 @@ class CompiledFrame:
             windows = np.empty(env._windows.shape, np.uint8)  # noqa: SLF001
         else:
             windows = env._windows  # noqa: SLF001
+        if pair._held is not self._pair_of[0] or pair._hist_t is not self._pair_of[1]:  # noqa: SLF001
+            self._pair = _pair_arrays(pair)  # a reset (or a grown history): new arrays
+            self._pair_of = (pair._held, pair._hist_t)  # noqa: SLF001
         now = self._data.time
-        qpos, qvel, xfrc, eq_active, ctrl, state, servo_params = self._before
-        # noqa: SLF001 - the pair's history, held outputs and draws (SensorPair._fill's)
         x, n_hist, sensor, k = fk.begin_frame(
-            qpos,
-            qvel,
-            xfrc,
-            eq_active,
-            ctrl,
-            state,
-            servo_params,
-            self._geo,
+            self._servo,
             now,
             value * env.command_limit,
-            self._servo_command(),
+            self.servo_command(),
             self._body_mass,
             env.rolling_resistance,
             windows,
-            pair._runs,  # noqa: SLF001
-            pair._kernel_params,  # noqa: SLF001
-            pair._knots,  # noqa: SLF001
-            pair._hist_t,  # noqa: SLF001
-            pair._hist_x,  # noqa: SLF001
+            self._pair,
             pair._n_hist,  # noqa: SLF001
             pair._last_t,  # noqa: SLF001
-            pair._held,  # noqa: SLF001
-            pair._draw_base,  # noqa: SLF001
-            pair._draw_normals,  # noqa: SLF001
-            pair._draw_heights,  # noqa: SLF001
         )
         if n_hist < 0:  # not _adc_windows_into's common case: its own path
             return pair._adc_windows_into(now, x, windows)  # noqa: SLF001
@@ -147,38 +146,26 @@ class CompiledFrame:
             pair._fill(windows.reshape(-1), now, pair._runs)  # noqa: SLF001
         return windows
 
-    def end(self, raw: np.ndarray | float, x_ref: float, value: float, last_action: float) -> tuple:
-        """(observation, x, θ, range_left, range_right, x_fused, reading_valid, status,
-        reward_tracking, reward_tilt, reward_smooth, reward, termination code, warned) after the
-        frame's physics, for the sensors' ``raw`` (from :meth:`begin`)."""
+    def end(
+        self, raw: np.ndarray | float, x_ref: float, value: float, last_action: float
+    ) -> tuple[np.ndarray, tuple]:
+        """(observation, ``frame_kernel.end_frame``'s values) after the frame's physics, for the
+        sensors' ``raw`` (from :meth:`begin`)."""
         env = self._env
-        weights = env.reward_weights
-        if weights is not self._weights_of:
-            self._weights[:] = (
-                weights.tracking,
-                weights.tilt,
-                weights.smooth,
-                weights.tracking_bound,
-                weights.tracking_margin,
-                _VALUE_AT_MARGIN,
-                2.0,  # the square (frame_kernel.RW_SQUARE)
-            )
-            self._weights_of = weights
         if isinstance(raw, np.ndarray):
             windows, ideal_x = raw, math.nan
         else:
             windows, ideal_x = env._windows, float(raw)  # noqa: SLF001
         obs = raw if self._mode == fk.OBS_ADC else np.empty(self._obs_shape, np.float32)
-        qpos, qvel = self._before[0], self._before[1]
-        return obs, *fk.end_frame(
-            qpos,
-            qvel,
+        return obs, fk.end_frame(
+            self._servo[0],
+            self._servo[1],
             self._warnings,
             self._geo,
             windows,
             env.sensors.range_lut,
             ideal_x,
-            self._weights,
+            self.reward_vector(),
             obs,
             self._mode,
             x_ref,
@@ -188,5 +175,19 @@ class CompiledFrame:
 
     def after(self) -> tuple[float, float, float, float, bool, bool]:
         """(x, ẋ, θ, θ̇, ball on the beam, any MuJoCo warning) after the frame's physics."""
-        qpos, qvel = self._before[0], self._before[1]
-        return fk.after_frame(qpos, qvel, self._warnings, self._geo)
+        return fk.after_frame(self._servo[0], self._servo[1], self._warnings, self._geo)
+
+
+def _pair_arrays(pair: Any) -> tuple:
+    """``frame_kernel.begin_frame``'s ``pair``: the arrays of a SensorPair's episode."""
+    return (
+        pair._runs,  # noqa: SLF001 - the pair's history, held outputs and draws (its _fill's)
+        pair._kernel_params,  # noqa: SLF001
+        pair._knots,  # noqa: SLF001
+        pair._hist_t,  # noqa: SLF001
+        pair._hist_x,  # noqa: SLF001
+        pair._held,  # noqa: SLF001
+        pair._draw_base,  # noqa: SLF001
+        pair._draw_normals,  # noqa: SLF001
+        pair._draw_heights,  # noqa: SLF001
+    )

@@ -209,34 +209,22 @@ ENDED_NO, ENDED_LEFT_BEAM, ENDED_LEFT_TRAVEL = 0, 1, 2
 
 @njit(cache=True)
 def begin_frame(
-    qpos: np.ndarray,
-    qvel: np.ndarray,
-    xfrc: np.ndarray,
-    eq_active: np.ndarray,
-    ctrl: np.ndarray,
-    state: np.ndarray,
-    params: np.ndarray,
-    g: np.ndarray,
+    servo: tuple,
     now: float,
     theta_cmd: float,
     command: np.ndarray,
     body_mass: np.ndarray,
     rolling_resistance: float,
     windows: np.ndarray,
-    runs: np.ndarray,
-    sensor_params: np.ndarray,
-    knots: np.ndarray,
-    hist_t: np.ndarray,
-    hist_x: np.ndarray,
+    pair: tuple,
     n_hist: int,
     last_t: float,
-    held: np.ndarray,
-    draw_base: np.ndarray,
-    normals: np.ndarray,
-    heights: np.ndarray,
 ) -> tuple[float, int, int, int]:
     """:func:`before_frame`, then the Sharp pair's windows at ``now`` for the ball's x.
 
+    ``servo = (qpos, qvel, xfrc, eq_active, ctrl, state, params, g)``: :func:`before_frame`'s
+    first arguments; ``pair = (runs, p, knots, hist_t, hist_x, held, draw_base, normals,
+    heights)``: the pair's sample runs, parameters, history and draws (``SensorPair._fill``).
     The pair's sampling is ``SensorPair._adc_windows_into`` (the position recorded in its
     history, then :func:`~ballbeam_env.sensor_kernel.fill_samples` into ``windows``).
 
@@ -248,21 +236,9 @@ def begin_frame(
         records it and fills the windows itself); (sensor, k) as ``fill_samples`` (sensor ≥ 0:
         the windows are incomplete until that update's draws are made).
     """
-    x = before_frame(
-        qpos,
-        qvel,
-        xfrc,
-        eq_active,
-        ctrl,
-        state,
-        params,
-        g,
-        now,
-        theta_cmd,
-        command,
-        body_mass,
-        rolling_resistance,
-    )
+    x = before_frame(*servo, now, theta_cmd, command, body_mass, rolling_resistance)
+    g = servo[7]
+    runs, p, knots, hist_t, hist_x, held, draw_base, normals, heights = pair
     if not (now > last_t and n_hist < hist_t.shape[0] and abs(x) <= g[END_STOP_X]):
         return x, -1, -1, 0
     hist_t[n_hist] = now
@@ -272,7 +248,7 @@ def begin_frame(
         windows.reshape(windows.size),
         now,
         runs,
-        sensor_params,
+        p,
         knots,
         (hist_t, hist_x, n_hist),
         (held, draw_base, normals, heights),

@@ -13,6 +13,7 @@ another's Python.
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from typing import Any
 
 import mujoco
@@ -23,6 +24,7 @@ from gymnasium.vector.utils import batch_space
 from ballbeam_env.callbacks import check_installed
 from ballbeam_env.checks import positive_int
 from ballbeam_env.env import BallBeamEnv
+from ballbeam_env.vector.batch import FrameBatch
 from ballbeam_env.vector.info import batch_infos
 from ballbeam_env.vector.workers import Workers
 
@@ -105,6 +107,9 @@ class BallBeamVectorEnv(VectorEnv):
         self._obs = np.zeros(
             (n, *self.single_observation_space.shape), self.single_observation_space.dtype
         )
+        # The frames batched per share (one compiled call before and one after the physics)
+        # where every bench has the compiled frame with the Sharp pair; else bench by bench.
+        self._batch = FrameBatch(self.envs, self._obs) if FrameBatch.applies(self.envs) else None
         self._elapsed = [0] * n
         self._autoreset = np.zeros(n, dtype=bool)
         self._results: list[Any] = [None] * n
@@ -202,30 +207,58 @@ class BallBeamVectorEnv(VectorEnv):
         same_step = mode is AutoresetMode.SAME_STEP
         step = mujoco.mj_step
 
-        # Each bench's whole step in its worker: the frame, the time limit (as TimeLimit) and,
-        # with SAME_STEP, the reset; results go straight into the batch arrays (own rows only).
-        def job(i: int) -> None:
-            env = envs[i]
-            if resetting is not None and resetting[i]:
-                obs[i], infos[i] = env.reset()
-                elapsed[i] = 0
-                rewards[i], terminated[i], truncated[i] = 0.0, False, False
-                return
-            value = env._begin_frame(env._clip(actions[i]))  # noqa: SLF001
-            step(env.model, env.data, nstep=env.frame_skip)
-            o, reward, term, trunc, info = env._end_frame(value)  # noqa: SLF001
+        def finish(i: int, result: tuple) -> None:
+            # The time limit (as TimeLimit) and, with SAME_STEP, the reset; results go straight
+            # into the batch arrays (own rows only).
+            o, reward, term, trunc, info = result
             elapsed[i] += 1
             if limit is not None and elapsed[i] >= limit:
                 trunc = True  # as TimeLimit
             rewards[i], terminated[i], truncated[i] = reward, term, trunc
             if same_step and (term or trunc):
-                final = {"final_obs": o, "final_info": info}
-                o, info = env.reset()
+                final = {"final_obs": o.copy(), "final_info": info}
+                o, info = envs[i].reset()
                 elapsed[i] = 0
                 info = {**final, **info}
             obs[i], infos[i] = o, info
 
-        self.workers.run(job)
+        def reset_bench(i: int) -> None:
+            obs[i], infos[i] = envs[i].reset()
+            elapsed[i] = 0
+            rewards[i], terminated[i], truncated[i] = 0.0, False, False
+
+        # Each bench's whole step in its worker: the frame, then finish.
+        def job(i: int) -> None:
+            env = envs[i]
+            if resetting is not None and resetting[i]:
+                reset_bench(i)
+                return
+            value = env._begin_frame(env._clip(actions[i]))  # noqa: SLF001
+            step(env.model, env.data, nstep=env.frame_skip)
+            finish(i, env._end_frame(value))  # noqa: SLF001
+
+        # A share's frames batched: one compiled call before and one after its physics.
+        def share_job(share: Sequence[int]) -> None:
+            stepping = []
+            for i in share:
+                if resetting is not None and resetting[i]:
+                    reset_bench(i)
+                else:
+                    actions[i] = envs[i]._clip(actions[i])  # noqa: SLF001
+                    stepping.append(i)
+            if not stepping:
+                return
+            benches = np.array(stepping, dtype=np.int64)
+            batch.begin(benches, actions)
+            batch.physics(benches)
+            for i, result in zip(stepping, batch.end(benches, actions), strict=True):
+                finish(i, result)
+
+        batch = self._batch
+        if batch is not None:
+            self.workers.run_shares(share_job)
+        else:
+            self.workers.run(job)
         self.bench_infos = infos
         done = terminated | truncated
         self._autoreset = np.zeros_like(done) if same_step else done  # SAME_STEP: reset already

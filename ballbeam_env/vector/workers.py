@@ -46,19 +46,27 @@ class Workers:
         else:
             wanted = set(items)
             shares = [[i for i in share if i in wanted] for share in self.shares]
-        if self._pool is None:
-            for share in shares:
-                for i in share:
-                    job(i)
-            return
 
         def run_share(share: Sequence[int]) -> None:
             for i in share:
                 job(i)
 
-        futures = [self._pool.submit(run_share, share) for share in shares[1:] if share]
+        self.run_shares(run_share, shares)
+
+    def run_shares(
+        self, job: Callable[[Sequence[int]], None], shares: list[Sequence[int]] | None = None
+    ) -> None:
+        """``job(share)`` for each share (default: :attr:`shares`) in parallel, the calling
+        thread taking the first."""
+        if shares is None:
+            shares = self.shares  # type: ignore[assignment]
+        if self._pool is None:
+            for share in shares:  # type: ignore[union-attr]
+                job(share)
+            return
+        futures = [self._pool.submit(job, share) for share in shares[1:] if share]  # type: ignore[index]
         try:
-            run_share(shares[0])
+            job(shares[0])  # type: ignore[index]
         finally:
             for future in futures:
                 future.result()  # re-raises a worker's exception here
