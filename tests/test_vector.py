@@ -183,3 +183,45 @@ def test_batch_info_off_keeps_each_bench_info() -> None:
     _, _, _, _, info = vec.step(np.zeros((2, 1), dtype=np.float32))
     assert info == {} and [round(d["t"], 9) for d in vec.bench_infos] == [0.04, 0.04]
     vec.close()
+
+
+def test_bit_identical_over_long_episodes_with_faults_and_outside_resets() -> None:
+    # A feedback law keeps the balls on the beam for hundreds of steps: the sensors' histories
+    # wrap and their random draws run out and are drawn again within an episode; a sensor
+    # fault is injected mid-episode and a bench is reset from outside the vector env.
+    kwargs = {
+        "obs_mode": "state",
+        "reference": "constant",
+        "randomize": True,
+        "reset_noise_scale": 0.05,
+    }
+    vec = BallBeamVectorEnv(2, workers=2, **kwargs)
+    singles = [gym.make("BallBeam-v0", **kwargs) for _ in range(2)]
+    obs, _ = vec.reset(seed=0)
+    for i, env in enumerate(singles):
+        np.testing.assert_array_equal(obs[i], env.reset(seed=i)[0])
+    ends = 0
+    for t in range(520):
+        if t == 200:
+            for env in (vec.envs[1], singles[1].unwrapped):
+                env.inject_sensor_fault("left", "obstructed", distance_mm=80.0)
+        if t == 300:
+            obs[0] = vec.envs[0].reset(seed=9)[0]
+            np.testing.assert_array_equal(obs[0], singles[0].reset(seed=9)[0])
+        a = np.clip(-(4.0 * (obs[:, 0] - obs[:, 4]) + 1.5 * obs[:, 1]), -1, 1)
+        a = a.astype(np.float32)[:, None]
+        obs, rewards, terminated, truncated, info = vec.step(a)
+        for i, env in enumerate(singles):
+            o, r, term, trunc, inf = env.step(a[i])
+            np.testing.assert_array_equal(obs[i], o, err_msg=f"step {t}, bench {i}")
+            assert (rewards[i], terminated[i], truncated[i]) == (r, term, trunc)
+            _assert_same_info(info, inf, i)
+            ends += int(term or trunc)
+            if term or trunc:  # NEXT_STEP resets the bench in the next step: stop comparing it
+                break
+        if ends:
+            break
+    assert t == 519, f"an episode ended at step {t}: the law must hold the balls"
+    vec.close()
+    for env in singles:
+        env.close()
