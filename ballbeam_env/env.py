@@ -546,17 +546,10 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
         the next step, the info, the episode's end."""
         x, theta, range_left, range_right, x_fused, valid, status = out[:7]
         tracking, tilt, smooth, total, ended, warned = out[7:]
-        readings: dict[str, Any] = {
-            "range_left": range_left,
-            "range_right": range_right,
-            "x_fused": x_fused,
-            "reading_valid": valid,
-        }
-        if status:  # say why, as the firmware's validity logic sees it
-            readings["reading_status"] = STATUS_NAMES[int(status)]
-        self._last_readings = readings
         self._last_action = value
         theta_cmd = self._theta_cmd = value * self.command_limit
+        # The readings (range_left ... reading_status) as _observe gives them; _last_readings
+        # is only read by a reset's info, which makes its own.
         info: dict[str, Any] = {
             "t": t,
             "x": x,
@@ -564,8 +557,13 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
             "theta": theta,
             "theta_cmd": theta_cmd,
             "action_clipped": self._action_clipped,
-            **readings,
+            "range_left": range_left,
+            "range_right": range_right,
+            "x_fused": x_fused,
+            "reading_valid": valid,
         }
+        if status:  # say why, as the firmware's validity logic sees it
+            info["reading_status"] = STATUS_NAMES[int(status)]
         if self.sensor_kind != "ideal":
             self._add_sensor_faults(info)
         info["reward_tracking"] = tracking
