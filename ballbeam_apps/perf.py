@@ -13,9 +13,10 @@ Measures, on this machine:
 * PPO training throughput of whole ``ballbeam train`` runs, the native vector env against
   SB3's ``SubprocVecEnv`` (:mod:`ballbeam_apps.perf_vector`), if stable-baselines3 is installed.
 
-It prints a table with the ratios against the speed targets: an environment step
-at most 2 × the raw physics, at least 165 × real time on one core, and 2 processes at least
-1.7 × one. A measurement, not a test: it asserts nothing.
+It prints a table with the ratios against the speed targets: an environment step at most
+1.3 × the raw physics (by the wall clock and by the thread's CPU time, which a busy machine
+disturbs less), at least 165 × real time on one core, and 2 processes at least 1.7 × one; and
+the load average at the start and at the end. A measurement, not a test: it asserts nothing.
 
 Run: ``ballbeam perf [--seconds S] [--skip-render] [--skip-vector] [--skip-ppo] [--ppo-steps N]``.
 """
@@ -96,8 +97,10 @@ def _raw_runner(frames: int) -> tuple[Callable[[], float], Callable[[], None]]:
     return run, env.close
 
 
-def measure_step_times(frames: int, rounds: int = 9) -> dict[str, float]:
-    """Best µs per step of the raw physics and of the env in each observation mode.
+def measure_step_times(frames: int, rounds: int = 9) -> tuple[dict[str, float], dict[str, float]]:
+    """(wall, cpu): best µs per step of the raw physics and of the env in each observation
+    mode, by the wall clock and by the calling thread's CPU time (``time.thread_time``: unlike
+    the wall clock it leaves out the spells when other jobs hold the core).
 
     The cases run in interleaved rounds (raw, sensor, adc, state, raw, ...) and each keeps its
     fastest round: a slow spell of a shared machine then hits every case alike instead of
@@ -107,14 +110,20 @@ def measure_step_times(frames: int, rounds: int = 9) -> dict[str, float]:
     for mode in ("sensor", "adc", "state"):
         runners[mode] = _env_runner(mode, frames)
     best = dict.fromkeys(runners, math.inf)
+    best_cpu = dict.fromkeys(runners, math.inf)
     for run, _ in runners.values():  # warm-up: compiled kernels, first allocations
         run()
     for _ in range(rounds):
         for name, (run, _) in runners.items():
+            cpu = time.thread_time()
             best[name] = min(best[name], run())
+            best_cpu[name] = min(best_cpu[name], time.thread_time() - cpu)
     for _, close in runners.values():
         close()
-    return {name: seconds / frames * 1e6 for name, seconds in best.items()}
+    return (
+        {name: seconds / frames * 1e6 for name, seconds in best.items()},
+        {name: seconds / frames * 1e6 for name, seconds in best_cpu.items()},
+    )
 
 
 def measure_parts(frames: int) -> dict[str, float]:
@@ -219,9 +228,7 @@ def _print_vector(frames: int, bench_steps: int, rounds: int) -> None:
     wall clock, and for one worker also the calling thread's CPU time (robust on a busy
     machine: the spells when other jobs hold the core are left out)."""
     raw_run, raw_close = _raw_runner(frames)
-    times, cpu, cores = measure_vector(
-        bench_steps, raw_run, frames, rounds=max(min(rounds, 5), 1)
-    )
+    times, cpu, cores = measure_vector(bench_steps, raw_run, frames, rounds=max(min(rounds, 5), 1))
     raw_close()
     raw_us, raw_cpu = times["raw"], cpu["raw"]
     print(
@@ -281,18 +288,19 @@ def main(argv: list[str] | None = None) -> int:
         f"{os.cpu_count()} cores; MUJOCO_GL={os.environ.get('MUJOCO_GL')}; "
         f"load average {os.getloadavg()[0]:.2f} (figures hold for an idle machine only)"
     )
-    times = measure_step_times(frames, args.rounds)
-    raw_us = times["raw"]
+    times, cpu = measure_step_times(frames, args.rounds)
+    raw_us, raw_cpu = times["raw"], cpu["raw"]
     rows: list[tuple[str, float, str]] = []
-    rows.append(("raw mj_step, 10 substeps", raw_us, "the floor"))
+    rows.append(("raw mj_step, 10 substeps", raw_us, f"the floor (CPU {raw_cpu:.1f} µs)"))
     for mode in ("sensor", "adc", "state"):
-        us = times[mode]
+        us, us_cpu = times[mode], cpu[mode]
         rt = 20e3 / us
         rows.append(
             (
                 f"env step, obs_mode={mode}",
                 us,
-                f"{us / raw_us:.2f} × raw (≤ 1.3), {rt:.0f} × real time (≥ {REAL_TIME_TARGET:.0f})",
+                f"{us / raw_us:.2f} × raw, {rt:.0f} × real time (≥ {REAL_TIME_TARGET:.0f}); "
+                f"by CPU time {us_cpu:.1f} µs = {us_cpu / raw_cpu:.2f} × raw (≤ 1.3)",
             )
         )
     parts = measure_parts(frames)
@@ -334,6 +342,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  (ballbeam train --set {' '.join(PPO_VECTOR)}; --set {' '.join(PPO_SUBPROC)})")
         if vector and subproc:
             print(f"PPO training: vector env / SubprocVecEnv = {vector / subproc:.2f} × (≥ 7)")
+    print(f"load average at the end {os.getloadavg()[0]:.2f}")
     return 0
 
 
