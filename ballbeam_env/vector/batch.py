@@ -136,47 +136,48 @@ class FrameBatch:
     def begin(self, benches: np.ndarray, values: list[float]) -> None:
         """Before the physics, for ``benches`` (indices) with their checked actions ``values``
         (one per bench of the batch): the single env's ``_begin_frame``."""
-        envs, pairs, frames = self.envs, self.pairs, self.frames
-        now, rolling, n_hist, last_t = self.now, self.rolling, self.n_hist, self.last_t
-        times = {}
-        for i in benches.tolist():
-            env, pair = envs[i], pairs[i]
-            held, hist_t = self._pair_of[i]
+        envs, pairs, frames, datas = self.envs, self.pairs, self.frames, self.datas
+        idx = benches.tolist()
+        for i in idx:  # new arrays since the last frame (a reset): their addresses
+            pair, (held, hist_t) = pairs[i], self._pair_of[i]
             if pair._held is not held or pair._hist_t is not hist_t:  # noqa: SLF001
                 self._pair_addresses(i)
-            if env.servo.params is not self._command_of[i]:
+            params = envs[i].servo.params
+            if params is not self._command_of[i]:  # randomisation draws new servo parameters
                 self.command[i] = frames[i].servo_command()
-                self._command_of[i] = env.servo.params
-            t = times[i] = self.datas[i].time
-            now[i] = t
-            rolling[i] = env.rolling_resistance
-            n_hist[i], last_t[i] = pair._n_hist, pair._last_t  # noqa: SLF001
-            self.theta_cmd[i] = values[i] * env.command_limit
+                self._command_of[i] = params
+        times = [datas[i].time for i in idx]
+        self.now[benches] = times
+        self.rolling[benches] = [envs[i].rolling_resistance for i in idx]
+        self.n_hist[benches] = [pairs[i]._n_hist for i in idx]  # noqa: SLF001
+        self.last_t[benches] = [pairs[i]._last_t for i in idx]  # noqa: SLF001
+        self.theta_cmd[benches] = [values[i] * envs[i].command_limit for i in idx]
         bk.begin_frames(
             benches,
             self.ptr,
             self.dims,
             self.geo,
-            now,
+            self.now,
             self.theta_cmd,
             self.command,
-            rolling,
+            self.rolling,
             self.windows,
-            n_hist,
-            last_t,
+            self.n_hist,
+            self.last_t,
             self.x,
             self.pending,
         )
-        pending, windows = self.pending, self.windows
-        for i in benches.tolist():
-            pair, t = pairs[i], times[i]
-            code = pending[i, 0]
+        windows = self.windows
+        codes = self.pending[benches].tolist()
+        lengths = self.n_hist[benches].tolist()
+        for i, t, (code, sensor, k), n in zip(idx, times, codes, lengths, strict=True):
+            pair = pairs[i]
             if code == 1:  # not the common case: _adc_windows_into's own path
                 pair._adc_windows_into(t, float(self.x[i]), windows[i])  # noqa: SLF001
                 continue
-            pair._n_hist, pair._last_t = int(n_hist[i]), t  # noqa: SLF001
+            pair._n_hist, pair._last_t = n, t  # noqa: SLF001
             if code == 2:  # a sensor's next block of random draws, then the rest of the windows
-                pair._draws(int(pending[i, 1]), int(pending[i, 2]))  # noqa: SLF001
+                pair._draws(sensor, k)  # noqa: SLF001
                 pair._fill(windows[i].reshape(-1), t, pair._runs)  # noqa: SLF001
 
     def physics(self, benches: np.ndarray) -> None:
@@ -191,20 +192,17 @@ class FrameBatch:
         """After the physics: each bench's ``(obs, reward, terminated, truncated, info)`` as
         the single env's ``_end_frame`` (``obs`` the batch's row)."""
         envs, frames = self.envs, self.frames
-        x_ref, last_action, weights = self.x_ref, self.last_action, self.weights
-        times, refs = [], []
-        for i in benches.tolist():
+        idx = benches.tolist()
+        times = [float(self.datas[i].time) for i in idx]
+        refs = [envs[i].reference(t) for i, t in zip(idx, times, strict=True)]
+        for i, r in zip(idx, refs, strict=True):
             env = envs[i]
-            t = float(self.datas[i].time)
-            times.append(t)
-            r = env._x_ref = env.reference(t)  # noqa: SLF001
-            refs.append(r)
-            x_ref[i] = r
-            last_action[i] = env._last_action  # noqa: SLF001
+            env._x_ref = r  # noqa: SLF001
             if env.reward_weights is not self._weights_of[i]:
-                weights[i] = frames[i].reward_vector()
+                self.weights[i] = frames[i].reward_vector()
                 self._weights_of[i] = env.reward_weights
-            env._obs_raw = None  # noqa: SLF001
+        self.x_ref[benches] = refs
+        self.last_action[benches] = [envs[i]._last_action for i in idx]  # noqa: SLF001
         value = np.array(values)
         bk.end_frames(
             benches,
@@ -212,12 +210,12 @@ class FrameBatch:
             self.dims,
             self.geo,
             self.windows,
-            weights,
+            self.weights,
             self._obs_f32,
             self.mode,
-            x_ref,
+            self.x_ref,
             value,
-            last_action,
+            self.last_action,
             self.out,
         )
         if self.mode == OBS_ADC:
@@ -226,5 +224,5 @@ class FrameBatch:
         obs = self.obs
         return [
             envs[i]._compiled_result(obs[i], t, r, values[i], row)  # noqa: SLF001
-            for i, t, r, row in zip(benches.tolist(), times, refs, rows, strict=True)
+            for i, t, r, row in zip(idx, times, refs, rows, strict=True)
         ]
