@@ -35,6 +35,8 @@ class FrameBatch:
         self.frames = [env._compiled for env in envs]  # noqa: SLF001
         self.models = [env.model for env in envs]
         self.datas = [env.data for env in envs]
+        self.model_addresses = np.array([m._address for m in self.models], np.int64)  # noqa: SLF001
+        self.data_addresses = np.array([d._address for d in self.datas], np.int64)  # noqa: SLF001
         self.frame_skip = envs[0].frame_skip
         self.mode = self.frames[0]._mode  # noqa: SLF001
         self.obs = obs
@@ -181,9 +183,14 @@ class FrameBatch:
                 pair._fill(windows[i].reshape(-1), t, pair._runs)  # noqa: SLF001
 
     def physics(self, benches: np.ndarray) -> None:
-        """The frame's ``mj_step`` of each bench (MuJoCo releases the GIL inside)."""
+        """The frame's ``mj_step`` of each bench, in one compiled loop without the GIL (the
+        library's own ``mj_step``, as ``mujoco.mj_step(m, d, nstep=frame_skip)`` calls it); a
+        loop of ``mujoco.mj_step`` where the library cannot be found."""
+        if bk.physics is not None:
+            bk.physics(benches, self.model_addresses, self.data_addresses, self.frame_skip)
+            return
         step, models, datas, skip = mujoco.mj_step, self.models, self.datas, self.frame_skip
-        for i in benches.tolist():
+        for i in benches.tolist():  # pragma: no cover - MuJoCo's library not found
             step(models[i], datas[i], nstep=skip)
 
     def end(

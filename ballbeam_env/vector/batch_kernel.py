@@ -12,8 +12,12 @@ in parallel, as their physics does.
 
 from __future__ import annotations
 
+import ctypes
+import glob
 import math
+import os
 
+import mujoco
 import numpy as np
 from numba import carray, njit, types
 from numba.core import cgutils
@@ -21,7 +25,7 @@ from numba.extending import intrinsic
 
 from ballbeam_env import frame_kernel as fk
 
-__all__ = ["DIM_FIELDS", "N_OUT", "PTR_FIELDS", "begin_frames", "end_frames"]
+__all__ = ["DIM_FIELDS", "N_OUT", "PTR_FIELDS", "begin_frames", "end_frames", "physics"]
 
 PTR_FIELDS = (
     "qpos",
@@ -249,3 +253,41 @@ def end_frames(
             r[6],
         )
         row[7], row[8], row[9], row[10], row[11], row[12] = r[7], r[8], r[9], r[10], r[11], r[12]
+
+
+def _mujoco_library() -> ctypes.CDLL | None:
+    """The MuJoCo library the bindings loaded (the same handle: one set of globals, the control
+    callback among them), or None where it cannot be found."""
+    folder = os.path.dirname(mujoco.__file__)
+    names = sorted(glob.glob(os.path.join(folder, "libmujoco.so*")))
+    names += sorted(glob.glob(os.path.join(folder, "libmujoco*.dylib")))
+    names += sorted(glob.glob(os.path.join(folder, "mujoco.dll")))
+    for name in names:
+        try:
+            return ctypes.CDLL(name)
+        except OSError:  # pragma: no cover - another platform's file
+            continue
+    return None  # pragma: no cover
+
+
+_LIBRARY = _mujoco_library()
+if _LIBRARY is not None:
+    _mj_step = _LIBRARY.mj_step
+    _mj_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    _mj_step.restype = None
+
+    @njit(nogil=True)  # not cached: it calls the library through its address in this process
+    def _physics(benches: np.ndarray, models: np.ndarray, datas: np.ndarray, nstep: int) -> None:
+        for j in range(benches.shape[0]):
+            i = benches[j]
+            m, d = _pointer(models[i]), _pointer(datas[i])
+            for _ in range(nstep):
+                _mj_step(m, d)
+
+    physics: object = _physics
+    """``physics(benches, models, datas, nstep)``: ``mj_step`` ``nstep`` times for each bench i
+    of ``benches`` (``models[i]``, ``datas[i]``: the addresses of its ``mjModel`` and
+    ``mjData``), all without the GIL; as ``mujoco.mj_step(m, d, nstep=nstep)`` does, bench by
+    bench. None where the library cannot be found."""
+else:  # pragma: no cover
+    physics = None
