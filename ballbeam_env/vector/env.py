@@ -4,10 +4,11 @@
 **env_kwargs)`` (and ``BallBeamQuanser-v0``) builds it. Each bench is a
 :class:`~ballbeam_env.env.BallBeamEnv` of its own (its own model, so that domain randomisation
 is per bench, and its own data, which carries its servo's state), stepped with the single env's
-own code, so a vector step is bit-identical to N single envs given the same seeds and actions.
-Worker threads (``workers``, default: all cores) each run whole bench-steps of their share of
-the benches: MuJoCo releases the GIL inside ``mj_step``, so one thread's physics overlaps
-another's Python.
+own compiled frame, so a vector step is bit-identical to N single envs given the same seeds and
+actions. Worker threads (``workers``, default: all cores) each step a share of the benches: on
+the UFPA bench with the Sharp pair in three compiled calls without the GIL for the whole share
+(:class:`~ballbeam_env.vector.batch.FrameBatch`: before the physics, the physics, after it),
+otherwise bench by bench (MuJoCo releases the GIL inside ``mj_step``).
 """
 
 from __future__ import annotations

@@ -1,9 +1,9 @@
-"""Worker threads for the vector env: each runs whole bench-steps of its share of the benches.
+"""Worker threads for the vector env: each steps its share of the benches.
 
-MuJoCo's Python bindings release the GIL inside ``mj_step``, and the servo's control callback
+The compiled frames and MuJoCo's ``mj_step`` release the GIL, and the servo's control callback
 is native code that needs no GIL, so while one thread simulates its benches' frames another can
-run the Python around its own (observations, reward, episode ends). Each bench's data carries
-its servo's state (``MjData.userdata``), so no state is shared between threads.
+run the Python around its own (references, info, episode ends). Each bench's data carries its
+servo's state (``MjData.userdata``), so no state is shared between threads.
 """
 
 from __future__ import annotations
