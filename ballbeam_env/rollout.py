@@ -172,7 +172,9 @@ def run_episode(
             extra[name][k] = probe(plant)
 
     record(0, obs, info)
-    result = Rollout(arrays={}, seed=seed, randomization=dict(info.get("randomization") or {}))
+    result = Rollout(
+        arrays={}, seed=seed, randomization=dict(info.get("randomization") or {})
+    )
     wall = time.perf_counter()
     k = -1
     for k in range(steps):
