@@ -1,9 +1,9 @@
-"""Worker threads for the vector env: each runs whole bench-steps of its share of the benches.
+"""Worker threads for the vector env: each steps its share of the benches.
 
-MuJoCo's Python bindings release the GIL inside ``mj_step``, and the servo's control callback
+The compiled frames and MuJoCo's ``mj_step`` release the GIL, and the servo's control callback
 is native code that needs no GIL, so while one thread simulates its benches' frames another can
-run the Python around its own (observations, reward, episode ends). Each bench's data carries
-its servo's state (``MjData.userdata``), so no state is shared between threads.
+run the Python around its own (references, info, episode ends). Each bench's data carries its
+servo's state (``MjData.userdata``), so no state is shared between threads.
 """
 
 from __future__ import annotations
@@ -46,19 +46,27 @@ class Workers:
         else:
             wanted = set(items)
             shares = [[i for i in share if i in wanted] for share in self.shares]
-        if self._pool is None:
-            for share in shares:
-                for i in share:
-                    job(i)
-            return
 
         def run_share(share: Sequence[int]) -> None:
             for i in share:
                 job(i)
 
-        futures = [self._pool.submit(run_share, share) for share in shares[1:] if share]
+        self.run_shares(run_share, shares)
+
+    def run_shares(
+        self, job: Callable[[Sequence[int]], None], shares: list[Sequence[int]] | None = None
+    ) -> None:
+        """``job(share)`` for each share (default: :attr:`shares`) in parallel, the calling
+        thread taking the first."""
+        if shares is None:
+            shares = self.shares  # type: ignore[assignment]
+        if self._pool is None:
+            for share in shares:  # type: ignore[union-attr]
+                job(share)
+            return
+        futures = [self._pool.submit(job, share) for share in shares[1:] if share]  # type: ignore[index]
         try:
-            run_share(shares[0])
+            job(shares[0])  # type: ignore[index]
         finally:
             for future in futures:
                 future.result()  # re-raises a worker's exception here
