@@ -4,7 +4,7 @@
   1 or 2 worker threads, in rounds interleaved with the raw ``mj_step`` of the same substeps
   (each case keeps its best round), as ratios to raw.
 * PPO training throughput, the wall clock of whole ``ballbeam train`` runs (rollouts and
-  learner) of the plain-MLP configuration (the shipped ``ppo.yml`` without its residual base),
+  learner) of the shipped plain policy's configuration (``ppo.yml``),
   once over the native vector env and once over SB3's ``SubprocVecEnv``, in the same run.
 """
 
@@ -27,19 +27,13 @@ __all__ = [
     "measure_vector",
 ]
 
-PPO_VECTOR = (
-    "residual=null",
-    "vec_env=vector",
-    "n_envs=64",
-    "n_steps=64",
-    "batch_size=1024",
-    "n_epochs=4",
-)
-"""``--set`` of the vector-env run: the plain MLP policy (frame stack 16, training reward,
-VecNormalize as ``ppo.yml``), 64 benches × 64 steps = 4096 samples per rollout, 4 epochs of
-minibatches of 1024 (the learner's share stays small)."""
-PPO_SUBPROC = ("residual=null", "vec_env=subproc")
-"""``--set`` of the ``SubprocVecEnv`` run: ``ppo.yml``'s own n_envs (4), n_steps, batch, epochs."""
+PPO_VECTOR = ("vec_env=vector",)
+"""``--set`` of the vector-env run: the shipped plain policy's ``ppo.yml`` as it is (32 benches
+× 256 steps = 8 192 samples per rollout, minibatches of 2 048, 5 epochs)."""
+PPO_SUBPROC = ("vec_env=subproc", "n_envs=4", "n_steps=2048")
+"""``--set`` of the ``SubprocVecEnv`` run: the same configuration on 4 worker processes (more
+do not help on 2 cores) × 2 048 steps, so that the rollouts and the learner's work per sample
+are the vector run's; only the path of the env steps differs."""
 
 
 def _commands(n: int) -> np.ndarray:
