@@ -1,10 +1,10 @@
-"""Beyond one machine: ``ballbeam bench --ray`` on a two-node Ray cluster, ``--randomized N``,
-``ballbeam sweep``; and the local path without Ray.
+"""Beyond one machine: ``ballbeam bench --ray`` on a two-node Ray cluster, ``--randomized N``
+and the local path without Ray.
 
 The cluster is Ray's own test cluster (``ray.cluster_utils.Cluster``): a head and a second node
 on this machine, one CPU each, listening on 127.0.0.1 only. Its benchmark must store exactly
-the local run's recordings and metrics, survive a worker process killed mid-episode, and a
-sweep of four tiny ``ballbeam train`` trials must finish, name its best and resume.
+the local run's recordings and metrics, show the local run's progress and survive a worker
+process killed mid-episode. ``ballbeam sweep``'s tests: ``test_cluster_sweep.py``.
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ import os
 # Before Ray is imported: the nodes and the driver keep the loopback (see cluster.connect).
 os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
 
-import csv
 import json
 import math
 import signal
@@ -171,8 +170,7 @@ def test_randomized_needs_the_robust_scenario(capsys: pytest.CaptureFixture) -> 
 # --- the two-node cluster ---------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def cluster() -> Iterator[Any]:
+def two_nodes() -> Iterator[Any]:
     """A head and a second node, one CPU each, on 127.0.0.1; this process connected."""
     import ray
     from ray.cluster_utils import Cluster
@@ -199,6 +197,12 @@ def cluster() -> Iterator[Any]:
     finally:
         ray.shutdown()
         nodes.shutdown()
+
+
+@pytest.fixture(scope="module")
+def cluster() -> Iterator[Any]:
+    """The two-node cluster (:func:`two_nodes`) for this module's tests."""
+    yield from two_nodes()
 
 
 def _executor(cluster: Any) -> Any:
@@ -288,92 +292,23 @@ def test_ray_benchmark_survives_a_killed_worker(cluster: Any, tmp_path: Path) ->
     assert math.isfinite(results["randomized"][0]["error_max_mm"])
 
 
-# --- ballbeam sweep ---------------------------------------------------------------------------
-
-TINY_SWEEP = """\
-algo: ppo
-timesteps: 256
-eval_freq: 256
-set: {n_envs: 1, n_steps: 128, batch_size: 64, n_epochs: 1, eval_randomized: 0,
-      checkpoint_freq: 256}
-train_args: [--vec-env, dummy]
-space:
-  seed: {grid: [1, 2]}
-  learning_rate: {grid: [3.0e-4, 1.0e-3]}
-search: grid
-early_stopping: {grace_period: 1, reduction_factor: 2, max_t: 4}
-"""
-"""Four trials of 256 steps, one evaluation each (the evaluation is most of a trial's time)."""
-
-
-def test_sweep_config_checks_and_arguments(tmp_path: Path) -> None:
-    from ballbeam_apps.cluster.sweep_config import load_sweep, run_name
-
-    path = tmp_path / "tiny.yml"
-    path.write_text(TINY_SWEEP)
-    sweep = load_sweep(path)
-    argv = sweep.train_argv({"seed": 2, "learning_rate": 0.001}, tmp_path, "r")
-    assert argv[argv.index("--seed") + 1] == "2" and "--timesteps" in argv
-    sets = argv[argv.index("--set") + 1 : argv.index("--vec-env")]
-    assert "learning_rate=0.001" in sets and "n_envs=1" in sets
-    assert run_name({"seed": 1, "learning_rate": 0.001}) == run_name(
-        {"learning_rate": 0.001, "seed": 1}
-    )
-    from ray.tune.schedulers import ASHAScheduler
-
-    from ballbeam_apps.cluster.sweep import _scheduler, _search
-
-    scheduler = _scheduler(sweep)  # ASHA on the evaluations, as the file says
-    assert isinstance(scheduler, ASHAScheduler)
-    path.write_text(TINY_SWEEP.replace("search: grid", "search: optuna\nsamples: 3"))
-    optuna_sweep = load_sweep(path)
-    search, samples = _search(optuna_sweep)
-    assert type(search).__name__ == "OptunaSearch" and samples == 3
-    assert type(optuna_sweep.param_space()["seed"]).__name__ == "Categorical"  # grid: a choice
-    path.write_text(TINY_SWEEP.replace("early_stopping: {", "early_stopping: false\n#"))
-    assert _scheduler(load_sweep(path)) is None
-    bad = {
-        "search: grid\nspace: {lr: {uniform: [0, 1]}}": "search: optuna",
-        "space: {lr: {normal: [0, 1]}}": "space.lr",
-        "space: {seed: {grid: [1]}}\nsearch: bayes": "allowed: grid, optuna",
-        "space: {seed: {grid: [1]}}\nwho: me": "unknown key",
+def test_ray_benchmark_shows_the_local_progress(
+    cluster: Any, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """The same header, progress bar and summary as a local run (``--jobs 1``)."""
+    argv = ["--controllers", "pd", "--randomized", "3", "--duration", "1", "--no-video"]
+    printed = {}
+    for name, where in (("local", ["--jobs", "1"]), ("ray", ["--ray", cluster.address])):
+        assert bench_main([*argv, *where, "--out", str(tmp_path / name)]) == 0
+        printed[name] = capsys.readouterr()
+    for name, executor in (("local", "1 job(s)"), ("ray", f"Ray at {cluster.address}")):
+        err = printed[name].err
+        header = f"ballbeam bench: 3 episodes (0 cached, 3 to run), 0 video set(s), {executor} -> "
+        assert header in err, err[-2000:]
+        bar = [line for line in err.replace("\r", "\n").splitlines() if "episodes:" in line]
+        assert bar and "100%" in bar[-1] and "3/3" in bar[-1], bar[-3:]
+    summary = {
+        name: [line for line in out.out.splitlines() if line.startswith("  robust pd: lost")]
+        for name, out in printed.items()
     }
-    for text, message in bad.items():
-        path.write_text(text)
-        with pytest.raises(ValueError, match=message):
-            load_sweep(path)
-
-
-def test_sweep_of_four_tiny_trials(cluster: Any, tmp_path: Path) -> None:
-    from ballbeam_apps.cluster.sweep import run_sweep
-    from ballbeam_apps.cluster.sweep_config import load_sweep
-
-    config = tmp_path / "tiny.yml"
-    config.write_text(TINY_SWEEP)
-    sweep = load_sweep(config)
-    out = tmp_path / "sweep"
-    best = run_sweep(sweep, out, cluster.address, verbose=0)
-    with (out / "sweep.csv").open() as handle:
-        rows = list(csv.DictReader(handle))
-    assert len(rows) == 4 and {r["state"] for r in rows} == {"done"}
-    assert {(r["param.seed"], r["param.learning_rate"]) for r in rows} == {
-        (s, lr) for s in ("1", "2") for lr in ("0.0003", "0.001")
-    }
-    scores = [float(r["best_score"]) for r in rows]
-    assert best["score"] == min(scores) and best["trials"] == 4
-    assert json.loads((out / "best.json").read_text()) == best
-    # Every trial is a whole ballbeam train run next to the results, its score from eval.csv.
-    for row in rows:
-        run = out / "runs" / row["run"]
-        assert (run / "final" / "final_model.zip").is_file()
-        with (run / "eval.csv").open() as handle:
-            evaluated = [float(r["score"]) for r in csv.DictReader(handle)]
-        assert min(evaluated) == pytest.approx(float(row["best_score"]), abs=1e-9)
-    assert Path(best["best_model"]).is_file()
-    assert f"--run-name {Path(best['run_dir']).name}" in best["command"]
-    # Resumable: a finished sweep resumes to the same result without training again.
-    stamp = {r["run"]: (out / "runs" / r["run"] / "eval.csv").stat().st_mtime for r in rows}
-    assert run_sweep(sweep, out, cluster.address, resume=True, verbose=0) == best
-    assert stamp == {r: (out / "runs" / r / "eval.csv").stat().st_mtime for r in stamp}
-    with pytest.raises(SystemExit, match="--resume"):
-        run_sweep(sweep, out, cluster.address, verbose=0)
+    assert summary["ray"] == summary["local"] and len(summary["ray"]) == 1

@@ -12,6 +12,7 @@ code they were not made by.
 
 from __future__ import annotations
 
+import collections
 import functools
 import os
 from collections.abc import Callable, Sequence
@@ -100,12 +101,12 @@ class RayExecutor:
             num_cpus=1, max_retries=self.retries, retry_exceptions=False
         )
         window = max(1, IN_FLIGHT_PER_CPU * int(ray.cluster_resources().get("CPU", 1)))
-        queue = list(episodes)
+        queue = collections.deque(episodes)
         pending: dict[Any, Episode] = {}
         try:
             while queue or pending:
                 while queue and len(pending) < window:
-                    episode = queue.pop(0)
+                    episode = queue.popleft()
                     pending[task.remote(episode)] = episode
                 ready, _ = ray.wait(list(pending), num_returns=1)
                 for ref in ready:

@@ -8,15 +8,16 @@ A grid, or Optuna's sampler through Ray Tune's ``OptunaSearch`` (:mod:`.sweep_co
 ``OUT`` (default ``sweeps/<config name>``) holds::
 
     runs/<name>/          each trial's ballbeam train run (config.json, eval.csv, best/, ...)
-    runs/<name>.log       its output
+    runs/<name>.log       its commands and output
     tune/                 Ray Tune's experiment state (``--resume`` continues it)
-    sweep.csv             one row per trial: parameters, evaluations, best and last score, state
+    sweep.csv             one row per trial: parameters, evaluations, best and last score,
+                          node, state (done; stopped: early, or by an interrupted sweep; error)
     best.json             the best trial: parameters, score, run folder, its ballbeam train
                           command (and best_model.zip: the policy to benchmark)
 
-``--resume`` continues an interrupted sweep: finished trials are kept, unfinished ones start
-again and their ``ballbeam train --resume`` continues from the last checkpoint, reporting the
-evaluations it had made first. The runs are written by the trials: on a cluster of several
+Ctrl-C ends a sweep with Tune's state saved. ``--resume`` continues it: finished trials are
+kept, unfinished ones start again and their ``ballbeam train --resume`` continues from the last
+checkpoint, reporting the evaluations it had made first (each step count once). The runs are written by the trials: on a cluster of several
 machines ``OUT`` must be a folder every node shares.
 """
 
@@ -69,9 +70,11 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child before e
 
 def train_trial(params: dict[str, Any], *, sweep: SweepConfig, runs: str) -> None:
     """A Tune trial: ``ballbeam train`` with ``params``, its evaluations reported as they come."""
+    import ray
     from ray import tune
 
-    name = run_name(params)
+    name = run_name(params, tune.get_context().get_trial_id())
+    node = ray.get_runtime_context().get_node_id()
     run_dir = Path(runs) / name
     argv = sweep.train_argv(params, Path(runs), name)
     if (run_dir / "checkpoints").is_dir() and any((run_dir / "checkpoints").glob("state_*")):
@@ -84,14 +87,20 @@ def train_trial(params: dict[str, Any], *, sweep: SweepConfig, runs: str) -> Non
         child = subprocess.Popen(
             command, stdout=log, stderr=subprocess.STDOUT, env=env, preexec_fn=_die_with_parent
         )
-    reported = 0
+    read, reported, last = 0, 0, -math.inf
     try:
         while True:
             finished = child.poll() is not None
             rows = _eval_rows(run_dir / "eval.csv")
-            for row in rows[reported:]:
+            for row in rows[read:]:
+                read += 1
                 metrics = {k: float(v) for k, v in row.items() if v not in ("", None)}
-                metrics["run"] = name
+                # A run resumed from a checkpoint older than its last evaluation evaluates
+                # those steps again: Tune sees each step count once, in order.
+                if metrics.get("timesteps", math.inf) <= last:
+                    continue
+                last = metrics.get("timesteps", last)
+                metrics.update(run=name, node=node)
                 tune.report(metrics)
                 reported += 1
             if finished:
@@ -197,15 +206,28 @@ def _write_results(sweep: SweepConfig, out: Path, grid: Any) -> dict[str, Any]:
         history = result.metrics_dataframe
         scores = [] if history is None or METRIC not in history else list(history[METRIC])
         finite = [s for s in scores if isinstance(s, (int, float)) and math.isfinite(s)]
+        metrics = result.metrics or {}
+        name = metrics.get("run") or run_name(params, metrics.get("trial_id", ""))
+        # Stopped (early, or by an interrupted sweep): its run did not finish, or Tune did not
+        # take all its evaluations.
+        run = out / "runs" / name
+        made = {r.get("timesteps") for r in _eval_rows(run / "eval.csv")}
+        if result.error:
+            state = "error"
+        elif (run / "final" / "final_model.zip").is_file() and len(scores) >= len(made):
+            state = "done"
+        else:
+            state = "stopped"
         rows.append(
             {
-                "run": run_name(params),
+                "run": name,
                 **{f"param.{k}": json.dumps(v) for k, v in sorted(params.items())},
                 "evaluations": len(scores),
                 "best_score": min(finite) if finite else math.nan,
                 "last_score": finite[-1] if finite else math.nan,
-                "timesteps": (result.metrics or {}).get("timesteps"),
-                "state": "error" if result.error else "done",
+                "timesteps": metrics.get("timesteps"),
+                "node": metrics.get("node", ""),
+                "state": state,
                 "error": "" if not result.error else str(result.error).splitlines()[0][:200],
                 "_params": params,
             }

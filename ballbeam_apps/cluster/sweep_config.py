@@ -4,12 +4,14 @@ gets, what varies, how the trials are chosen and stopped.
 A YAML file (every key optional but ``space``)::
 
     algo: ppo                   # ballbeam train --algo
-    hyperparams: null           # --hyperparams (default: the installed ones)
+    hyperparams: null           # --hyperparams (default: the installed ones); a relative
+                                # path is the configuration file's (trials run elsewhere)
     timesteps: 20000            # --timesteps of every trial
     eval_freq: 5000             # --eval-freq: the score Tune sees, once per evaluation
     max_wall: 1500              # --max-wall of every trial, s
     set: {n_envs: 1}            # --set of every trial (YAML values)
-    train_args: [--vec-env, dummy]   # more ballbeam train options, as given
+    train_args: [--vec-env, dummy]   # more ballbeam train options, as given (not those
+                                # the sweep sets: --seed, --timesteps, --log-dir, ...)
     space:                      # what varies: seed, timesteps, or any --set key (a.b = nested)
       seed: {grid: [1, 2]}
       learning_rate: {loguniform: [1.0e-4, 1.0e-3]}
@@ -58,6 +60,20 @@ _KEYS = (
     "early_stopping",
 )
 _STOPPING = ("grace_period", "reduction_factor", "max_t")
+_SET_BY_SWEEP = {
+    "--algo": "algo",
+    "--hyperparams": "hyperparams",
+    "--timesteps": "timesteps",
+    "--eval-freq": "eval_freq",
+    "--max-wall": "max_wall",
+    "--set": "set",
+    "--seed": "space.seed",
+    "--log-dir": "--out of ballbeam sweep",
+    "--run-name": "the trial's parameters",
+    "--resume": "ballbeam sweep --resume",
+    "--export": "best.json's best_model",
+}
+"""``ballbeam train`` options a sweep sets itself, and where to set them instead."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,6 +120,13 @@ class SweepConfig:
                 f"{where}: search: grid takes only grid values; use search: optuna to sample "
                 "choice, uniform, loguniform or randint"
             )
+        for arg in self.train_args:
+            option = arg.split("=", 1)[0]
+            if option in _SET_BY_SWEEP:
+                raise ValueError(
+                    f"{where}: train_args: {option} is the sweep's to set; use "
+                    f"{_SET_BY_SWEEP[option]} instead"
+                )
         if not (isinstance(self.samples, int) and self.samples >= 1):
             raise ValueError(f"{where}: samples={self.samples!r} must be an integer >= 1")
         if self.early_stopping is not None:
@@ -160,12 +183,16 @@ def _flatten(mapping: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def run_name(params: dict[str, Any]) -> str:
-    """A trial's run folder name: readable, and unique to its parameters (stable on resume)."""
+def run_name(params: dict[str, Any], trial_id: str = "") -> str:
+    """A trial's run folder name: readable, made from its parameters and its Tune trial id
+    (two trials may draw the same parameters: ``samples`` > 1, or Optuna), stable on resume."""
     text = json.dumps(params, sort_keys=True, default=str)
     slug = "_".join(f"{k.split('.')[-1]}{v}" for k, v in sorted(params.items()))
     slug = re.sub(r"[^A-Za-z0-9.+-]+", "-", slug).strip("-")[:60]
-    return f"{slug}_{hashlib.sha256(text.encode()).hexdigest()[:8]}"
+    trial = re.sub(r"[^A-Za-z0-9]+", "", trial_id)
+    return f"{slug}_{hashlib.sha256(text.encode()).hexdigest()[:8]}" + (
+        f"_{trial}" if trial else ""
+    )
 
 
 def load_sweep(path: str | Path) -> SweepConfig:
@@ -188,4 +215,20 @@ def load_sweep(path: str | Path) -> SweepConfig:
             data["early_stopping"] or {}
         )
     data["train_args"] = tuple(str(a) for a in data.get("train_args") or ())
+    if data.get("hyperparams") is not None:
+        data["hyperparams"] = _hyperparams_path(file, str(data["hyperparams"]))
     return SweepConfig(**data, source=str(file))
+
+
+def _hyperparams_path(config: Path, given: str) -> str:
+    """``hyperparams`` as an absolute path: a relative one is taken from the configuration
+    file's folder, since each trial runs ``ballbeam train`` in a folder of its own."""
+    path = Path(given).expanduser()
+    if not path.is_absolute():
+        path = config.resolve().parent / path
+    if not path.exists():
+        raise ValueError(
+            f"{config}: hyperparams {given!r} does not exist (as {str(path)!r}; a relative "
+            "path is taken from the configuration file's folder)"
+        )
+    return str(path.resolve())
