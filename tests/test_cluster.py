@@ -312,3 +312,22 @@ def test_ray_benchmark_shows_the_local_progress(
         for name, out in printed.items()
     }
     assert summary["ray"] == summary["local"] and len(summary["ray"]) == 1
+
+
+def test_ray_without_address_starts_a_local_instance(tmp_path: Path) -> None:
+    """``--ray`` alone: a local Ray instance (in a child process: this one may be connected to
+    the module's cluster), the local pool's metrics."""
+    argv = ["bench", "--controllers", "pd", "--randomized", "2", "--duration", "1", "--no-video"]
+    argv += ["--no-progress"]
+    done = subprocess.run(
+        [sys.executable, "-m", "ballbeam_apps.cli", *argv, "--ray", "--out", "ray"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    meta = json.loads((tmp_path / "ray" / "benchmark.json").read_text())["meta"]
+    assert meta["executor"].startswith("a local Ray instance") and meta["episodes_run"] == 2
+    assert bench_main([*argv[1:], "--jobs", "1", "--out", str(tmp_path / "local")]) == 0
+    assert _metrics(tmp_path / "ray") == _metrics(tmp_path / "local")

@@ -16,9 +16,10 @@ A grid, or Optuna's sampler through Ray Tune's ``OptunaSearch`` (:mod:`.sweep_co
                           command (and best_model.zip: the policy to benchmark)
 
 Ctrl-C ends a sweep with Tune's state saved. ``--resume`` continues it: finished trials are
-kept, unfinished ones start again and their ``ballbeam train --resume`` continues from the last
-checkpoint, reporting the evaluations it had made first (each step count once). The runs are written by the trials: on a cluster of several
-machines ``OUT`` must be a folder every node shares.
+kept (a trial whose run had ended just before is not trained again either), unfinished ones
+start again and their ``ballbeam train --resume`` continues from the last checkpoint, reporting
+the evaluations it had made first (each step count once). The runs are written by the trials:
+on a cluster of several machines ``OUT`` must be a folder every node shares.
 """
 
 from __future__ import annotations
@@ -68,50 +69,71 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child before e
         pass
 
 
+def finished(run_dir: Path) -> bool:
+    """Whether the ``ballbeam train`` run in ``run_dir`` ended (its final model, written last)."""
+    final = run_dir / "final"
+    return (final / "final_model.zip").is_file() and (final / "vecnormalize.pkl").is_file()
+
+
+class _Evaluations:
+    """Reports a run's ``eval.csv`` rows to Tune as they are appended, each step count once and
+    in order (a run resumed from a checkpoint older than its last evaluation evaluates those
+    steps again)."""
+
+    def __init__(self, run_dir: Path, name: str, node: str) -> None:
+        self.path, self.extra = run_dir / "eval.csv", {"run": name, "node": node}
+        self.read, self.reported, self.last = 0, 0, -math.inf
+
+    def report_new(self) -> None:
+        from ray import tune
+
+        rows = _eval_rows(self.path)
+        for row in rows[self.read :]:
+            self.read += 1
+            metrics = {k: float(v) for k, v in row.items() if v not in ("", None)}
+            if metrics.get("timesteps", math.inf) <= self.last:
+                continue
+            self.last = metrics.get("timesteps", self.last)
+            tune.report({**metrics, **self.extra})
+            self.reported += 1
+
+
 def train_trial(params: dict[str, Any], *, sweep: SweepConfig, runs: str) -> None:
     """A Tune trial: ``ballbeam train`` with ``params``, its evaluations reported as they come."""
     import ray
     from ray import tune
 
     name = run_name(params, tune.get_context().get_trial_id())
-    node = ray.get_runtime_context().get_node_id()
-    run_dir = Path(runs) / name
+    run_dir, log_path = Path(runs) / name, Path(runs) / f"{name}.log"
+    evaluations = _Evaluations(run_dir, name, ray.get_runtime_context().get_node_id())
+    if finished(run_dir):  # a resumed sweep whose state was saved before the trial's end
+        with open(log_path, "ab") as log:
+            log.write(b"# the run had finished: its evaluations reported, not trained again\n")
+        evaluations.report_new()
+        return
     argv = sweep.train_argv(params, Path(runs), name)
     if (run_dir / "checkpoints").is_dir() and any((run_dir / "checkpoints").glob("state_*")):
         argv.append("--resume")
     command = [sys.executable, "-m", "ballbeam_apps.cli", "train", *argv]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    with open(Path(runs) / f"{name}.log", "ab") as log:
+    with open(log_path, "ab") as log:
         log.write(f"$ {shlex.join(command)}\n".encode())
         log.flush()
         child = subprocess.Popen(
             command, stdout=log, stderr=subprocess.STDOUT, env=env, preexec_fn=_die_with_parent
         )
-    read, reported, last = 0, 0, -math.inf
     try:
         while True:
-            finished = child.poll() is not None
-            rows = _eval_rows(run_dir / "eval.csv")
-            for row in rows[read:]:
-                read += 1
-                metrics = {k: float(v) for k, v in row.items() if v not in ("", None)}
-                # A run resumed from a checkpoint older than its last evaluation evaluates
-                # those steps again: Tune sees each step count once, in order.
-                if metrics.get("timesteps", math.inf) <= last:
-                    continue
-                last = metrics.get("timesteps", last)
-                metrics.update(run=name, node=node)
-                tune.report(metrics)
-                reported += 1
-            if finished:
+            ended = child.poll() is not None
+            evaluations.report_new()
+            if ended:
                 break
             time.sleep(POLL_S)
         if child.returncode != 0:
             raise RuntimeError(
-                f"ballbeam train exited with status {child.returncode}; see "
-                f"{Path(runs) / f'{name}.log'}"
+                f"ballbeam train exited with status {child.returncode}; see {log_path}"
             )
-        if not reported:
+        if not evaluations.reported:
             raise RuntimeError(
                 f"ballbeam train {shlex.join(argv)} made no evaluation: its timesteps must reach "
                 "eval_freq at least once"
@@ -204,6 +226,8 @@ def _write_results(sweep: SweepConfig, out: Path, grid: Any) -> dict[str, Any]:
     for result in grid:
         params = dict(result.config or {})
         history = result.metrics_dataframe
+        if history is not None and "timesteps" in history:  # a restarted trial reports again
+            history = history.drop_duplicates("timesteps", keep="last")
         scores = [] if history is None or METRIC not in history else list(history[METRIC])
         finite = [s for s in scores if isinstance(s, (int, float)) and math.isfinite(s)]
         metrics = result.metrics or {}
@@ -214,7 +238,7 @@ def _write_results(sweep: SweepConfig, out: Path, grid: Any) -> dict[str, Any]:
         made = {r.get("timesteps") for r in _eval_rows(run / "eval.csv")}
         if result.error:
             state = "error"
-        elif (run / "final" / "final_model.zip").is_file() and len(scores) >= len(made):
+        elif finished(run) and len(scores) >= len(made):
             state = "done"
         else:
             state = "stopped"
@@ -254,6 +278,7 @@ def _write_results(sweep: SweepConfig, out: Path, grid: Any) -> dict[str, Any]:
         "command": "ballbeam train " + shlex.join(argv),
         "trials": len(rows),
         "trials_scored": len(scored),
+        "trials_stopped": sum(r["state"] == "stopped" for r in rows),
         "source": sweep.source,
     }
     with atomic_write(out / "best.json") as handle:
@@ -300,4 +325,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"{json.dumps(best['params'])}; {best['run_dir']}; results in {out / 'sweep.csv'}, "
         f"{out / 'best.json'}"
     )
+    if best["trials_stopped"]:
+        print(
+            f"ballbeam sweep: {best['trials_stopped']} trial(s) stopped before their run ended: "
+            "by early stopping, or by an interrupt (`ballbeam sweep CONFIG --out OUT --resume` "
+            "continues an interrupted sweep's)"
+        )
     return 0
