@@ -46,7 +46,8 @@ search: grid
 early_stopping: {grace_period: 1, reduction_factor: 2, max_t: 4}
 """
 )
-"""Four trials of 256 steps, one evaluation each."""
+"""Four trials of 256 steps, one evaluation each (ASHA may end a trial at it, before its run
+writes its final model: the run of four uses ``early_stopping: false``)."""
 
 
 @pytest.fixture(scope="module")
@@ -120,7 +121,7 @@ def test_sweep_of_four_tiny_trials(cluster: Any, tmp_path: Path) -> None:
     from ballbeam_apps.cluster.sweep_config import load_sweep
 
     config = tmp_path / "tiny.yml"
-    config.write_text(TINY_SWEEP)
+    config.write_text(TINY_SWEEP.replace("early_stopping: {", "early_stopping: false\n#"))
     sweep = load_sweep(config)
     out = tmp_path / "sweep"
     best = run_sweep(sweep, out, cluster.address, verbose=0)
