@@ -256,7 +256,8 @@ def _write_results(sweep: SweepConfig, out: Path, grid: Any) -> dict[str, Any]:
                 "_params": params,
             }
         )
-    rows.sort(key=lambda r: (math.isnan(r["best_score"]), r["best_score"]))
+    # Best first; equal scores (untrained policies often tie) by run name: the same order on resume.
+    rows.sort(key=lambda r: (math.isnan(r["best_score"]), r["best_score"], r["run"]))
     columns = list(dict.fromkeys(k for r in rows for k in r if not k.startswith("_")))
     with atomic_write(out / "sweep.csv", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=columns, extrasaction="ignore")
