@@ -12,9 +12,11 @@ commanded tilt ``theta``, 50 per second; no true position. The statistics are:
   where the ball was put): the step metrics of :func:`ballbeam_env.metrics.step_metrics` on
   ``x`` (overshoot, settling to 5 %, rise time, steady-state error), the ripple
   (:func:`~ballbeam_env.metrics.oscillation_amplitude`) and the mean, spread and activity of
-  ``theta`` over the hold's last 4 s, and the tilt's peak. Averaged over the half-periods of
-  each sign, then as the mean and half the difference of the two signs (the level offset and
-  the droop's and backlash's sides show in the difference).
+  ``theta`` over the hold's last 4 s (the second half of a shorter hold), the tilt's peak, and
+  the step-locked traces: ``x`` and ``theta`` (sign-normalised) at fixed lags after the step
+  (:data:`ROW_NAMES`). Averaged over the half-periods of each sign, then as the mean and half
+  the difference of the two signs (the level offset and the droop's and backlash's sides show
+  in the difference).
 """
 
 from __future__ import annotations
@@ -26,7 +28,14 @@ import numpy as np
 from ballbeam_apps.fitting.log import CYCLE_S, ParsedLog, Segment
 from ballbeam_env.metrics import oscillation_amplitude, reference_steps, step_metrics
 
-__all__ = ["FEATURE_NAMES", "features", "sensor_periods", "square_metrics"]
+__all__ = [
+    "FEATURE_NAMES",
+    "ROW_NAMES",
+    "features",
+    "sensor_periods",
+    "square_metrics",
+    "step_rows",
+]
 
 _SIDE_MM = 100.0  # beyond this |xt|, one sensor alone gives the reading
 _MOVING_MM_PER_S = 120.0
@@ -43,12 +52,17 @@ _STEP_NAMES = (
     "theta_peak",
     "x_tail_std",
 )
+_X_LAGS = (5, 10, 15, 20, 25, 30, 40, 50, 70, 100, 150)
+_THETA_LAGS = (0, 1, 2, 3, 4, 6, 8, 10, 15, 20, 30, 50)
+_TRACE_NAMES = tuple(f"x_at_{k}" for k in _X_LAGS) + tuple(f"theta_at_{k}" for k in _THETA_LAGS)
+ROW_NAMES = _STEP_NAMES + _TRACE_NAMES
+"""The statistics of one half-period (:func:`step_rows`), before the two signs are combined."""
 _SENSOR_NAMES = ("period_s", "gap_moving", "rest_change_share", "rest_step_mm")
 _BAND_HZ = (14.0, 25.0)  # the aliases of 1/P for the datasheet's periods (and beyond)
 _NFFT = 2**18  # zero-padded: 0.0002 Hz bins
 FEATURE_NAMES: tuple[str, ...] = tuple(
     [f"{s}_{side}" for side in ("left", "right") for s in _SENSOR_NAMES]
-    + [f"{n}_{k}" for n in _STEP_NAMES for k in ("mean", "half_diff")]
+    + [f"{n}_{k}" for n in ROW_NAMES for k in ("mean", "half_diff")]
 )
 
 
@@ -155,11 +169,13 @@ def _step_rows(seg: Segment) -> list[tuple[float, list[float]]]:
     idx = np.flatnonzero(good)
     t = idx * CYCLE_S
     steps = reference_steps(t, xr[idx])
+    half = 0.5 * float(seg.settings.get("period", 20.0))
+    tail_s = min(_TAIL_S, 0.5 * half)  # a short period: each hold's second half
     rows = []
     for i, s in enumerate(steps):
         last = i == len(steps) - 1
         duration = (s.stop - s.start) * CYCLE_S
-        if duration < _TAIL_S + 2.0 or abs(s.y_final - s.y0) < 50.0:
+        if duration < min(_TAIL_S + 2.0, 0.9 * half) or abs(s.y_final - s.y0) < 50.0:
             continue
         if last and len(steps) > 1:
             prev = steps[i - 1]
@@ -169,7 +185,7 @@ def _step_rows(seg: Segment) -> list[tuple[float, list[float]]]:
         ts, xs, th = t[s.start : s.stop], x[sl], theta[sl]
         fin = np.isfinite(xs)
         m = step_metrics(ts[fin], xs[fin], s.y0, s.y_final, band=0.05, t0=ts[0])
-        tail = ts >= ts[-1] - _TAIL_S
+        tail = ts >= ts[-1] - tail_s
         tail_th = th[tail][np.isfinite(th[tail])]
         tail_x = xs[tail][np.isfinite(xs[tail])]
         sign = math.copysign(1.0, s.y_final)
@@ -188,10 +204,17 @@ def _step_rows(seg: Segment) -> list[tuple[float, list[float]]]:
                     float(np.mean(np.abs(np.diff(tail_th)))) if tail_th.size > 1 else np.nan,
                     float(np.nanmax(np.abs(head))) if np.isfinite(head).any() else np.nan,
                     float(np.std(tail_x)) if tail_x.size else np.nan,
+                    *_at(sign * xs, _X_LAGS),
+                    *_at(sign * th, _THETA_LAGS),
                 ],
             )
         )
     return rows
+
+
+def _at(trace: np.ndarray, lags: tuple[int, ...]) -> list[float]:
+    """The trace at these lags (cycles after the step; NaN beyond it)."""
+    return [float(trace[k]) if k < len(trace) else np.nan for k in lags]
 
 
 def features(log: ParsedLog) -> np.ndarray:
@@ -214,14 +237,29 @@ def features(log: ParsedLog) -> np.ndarray:
     rows = [r for seg in log.segments for r in _step_rows(seg)]
     by_sign = {}
     for sign in (-1.0, 1.0):
-        values = np.array([v for s, v in rows if s == sign]) if rows else np.empty((0, 10))
+        values = np.array([v for s, v in rows if s == sign])
         by_sign[sign] = (
-            np.nanmean(values, axis=0) if len(values) else np.full(len(_STEP_NAMES), np.nan)
+            np.nanmean(values, axis=0) if len(values) else np.full(len(ROW_NAMES), np.nan)
         )
-    for j in range(len(_STEP_NAMES)):
+    for j in range(len(ROW_NAMES)):
         pos, neg = by_sign[1.0][j], by_sign[-1.0][j]
         out += [0.5 * (pos + neg), 0.5 * (pos - neg)]
     return np.array(out, dtype=float)
+
+
+def step_rows(log: ParsedLog) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """The half-periods' statistics (the rows :func:`features` averages): (the mean of the +
+    steps then of the − steps, each step's residual from its sign's mean, the numbers of +
+    and − steps). For the sensitivity study (``scripts/fit_sensitivity.py``)."""
+    rows = [r for seg in log.segments for r in _step_rows(seg)]
+    means, resid, counts = [], [], []
+    for sign in (1.0, -1.0):
+        a = np.array([v for s, v in rows if s == sign]).reshape(-1, len(ROW_NAMES))
+        m = np.nanmean(a, axis=0) if len(a) else np.full(len(ROW_NAMES), np.nan)
+        means.append(m)
+        resid.append(a - m)
+        counts.append(len(a))
+    return np.concatenate(means), np.concatenate(resid), counts[0], counts[1]
 
 
 def square_metrics(log: ParsedLog) -> dict[str, float]:
