@@ -44,6 +44,9 @@ def test_step_rows_are_what_the_features_average(logs) -> None:
     plus, minus = means[: len(ROW_NAMES)], means[len(ROW_NAMES) :]
     x = features(log)
     for j, name in enumerate(ROW_NAMES):
+        if f"{name}_mean" not in FEATURE_NAMES:  # a trace: the sensitivity study's only
+            assert name.startswith(("x_at_", "theta_at_"))
+            continue
         assert x[FEATURE_NAMES.index(f"{name}_mean")] == pytest.approx(0.5 * (plus[j] + minus[j]))
         assert x[FEATURE_NAMES.index(f"{name}_half_diff")] == pytest.approx(
             0.5 * (plus[j] - minus[j])

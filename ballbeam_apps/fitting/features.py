@@ -12,11 +12,13 @@ commanded tilt ``theta``, 50 per second; no true position. The statistics are:
   where the ball was put): the step metrics of :func:`ballbeam_env.metrics.step_metrics` on
   ``x`` (overshoot, settling to 5 %, rise time, steady-state error), the ripple
   (:func:`~ballbeam_env.metrics.oscillation_amplitude`) and the mean, spread and activity of
-  ``theta`` over the hold's last 4 s (the second half of a shorter hold), the tilt's peak, and
-  the step-locked traces: ``x`` and ``theta`` (sign-normalised) at fixed lags after the step
-  (:data:`ROW_NAMES`). Averaged over the half-periods of each sign, then as the mean and half
-  the difference of the two signs (the level offset and the droop's and backlash's sides show
-  in the difference).
+  ``theta`` over the hold's last 4 s (the second half of a shorter hold), and the tilt's
+  peak. Averaged over the half-periods of each sign, then as the mean and half the difference
+  of the two signs (the level offset and the droop's and backlash's sides show in the
+  difference). :func:`step_rows` adds the step-locked traces, ``x`` and ``theta``
+  (sign-normalised) at fixed lags after the step (:data:`ROW_NAMES`), for the sensitivity
+  study (``scripts/fit_sensitivity.py``); the regression does not use them (see
+  docs/fitting.md).
 """
 
 from __future__ import annotations
@@ -62,7 +64,7 @@ _BAND_HZ = (14.0, 25.0)  # the aliases of 1/P for the datasheet's periods (and b
 _NFFT = 2**18  # zero-padded: 0.0002 Hz bins
 FEATURE_NAMES: tuple[str, ...] = tuple(
     [f"{s}_{side}" for side in ("left", "right") for s in _SENSOR_NAMES]
-    + [f"{n}_{k}" for n in ROW_NAMES for k in ("mean", "half_diff")]
+    + [f"{n}_{k}" for n in _STEP_NAMES for k in ("mean", "half_diff")]
 )
 
 
@@ -237,20 +239,21 @@ def features(log: ParsedLog) -> np.ndarray:
     rows = [r for seg in log.segments for r in _step_rows(seg)]
     by_sign = {}
     for sign in (-1.0, 1.0):
-        values = np.array([v for s, v in rows if s == sign])
+        values = np.array([v[: len(_STEP_NAMES)] for s, v in rows if s == sign])
         by_sign[sign] = (
-            np.nanmean(values, axis=0) if len(values) else np.full(len(ROW_NAMES), np.nan)
+            np.nanmean(values, axis=0) if len(values) else np.full(len(_STEP_NAMES), np.nan)
         )
-    for j in range(len(ROW_NAMES)):
+    for j in range(len(_STEP_NAMES)):
         pos, neg = by_sign[1.0][j], by_sign[-1.0][j]
         out += [0.5 * (pos + neg), 0.5 * (pos - neg)]
     return np.array(out, dtype=float)
 
 
 def step_rows(log: ParsedLog) -> tuple[np.ndarray, np.ndarray, int, int]:
-    """The half-periods' statistics (the rows :func:`features` averages): (the mean of the +
-    steps then of the − steps, each step's residual from its sign's mean, the numbers of +
-    and − steps). For the sensitivity study (``scripts/fit_sensitivity.py``)."""
+    """The half-periods' statistics (:data:`ROW_NAMES`: those :func:`features` averages, then
+    the step-locked traces): (the mean of the + steps then of the − steps, each step's residual
+    from its sign's mean, the numbers of + and − steps). For the sensitivity study
+    (``scripts/fit_sensitivity.py``)."""
     rows = [r for seg in log.segments for r in _step_rows(seg)]
     means, resid, counts = [], [], []
     for sign in (1.0, -1.0):
