@@ -102,6 +102,9 @@ def test_smoke_training_writes_checkpoint_and_resumes(
     state = json.loads((folder / "state_4096_steps.json").read_text())
     # The wall time of the resumed run includes the first session's.
     assert state["wall_time_s"] > first["wall_time_s"] > 0
+    # Resuming a run that has reached its steps trains nothing and leaves its checkpoint.
+    assert training.main([*common, "--timesteps", "4096", "--resume"]) == 0
+    assert json.loads((folder / "state_4096_steps.json").read_text()) == state
     # Any checkpoint loads as a controller by path.
     e = gym.make("BallBeam-v0")
     ctrl = make_controller(str(tmp_path / "smoke" / "final" / "final_model.zip"), e)

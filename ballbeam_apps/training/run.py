@@ -330,7 +330,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     learn_s = time.perf_counter() - learn_start
     learn_rate = (model.num_timesteps - learned_from) / max(learn_s, 1e-9)
-    callbacks[0].save()  # a final checkpoint, so that --resume with more steps continues it
+    if remaining > 0:  # a final checkpoint, so that --resume with more steps continues it
+        callbacks[0].save()  # (a run resumed at its end has its checkpoint already)
     final = run_dir / "final" / "final_model.zip"
     card = make_card(model, args.algo, layout, run)
     card["wall_time_s"] = clock["elapsed"]()
