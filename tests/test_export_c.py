@@ -57,11 +57,10 @@ def _build(src: Path, dest: Path, *make_args: str) -> Path:
     return dest
 
 
-@pytest.fixture(scope="module")
-def episode() -> list[tuple[np.ndarray, float, float]]:
-    """The Python lqr_fast's episode of the square test: (obs, x_ref, action) per frame."""
+def _frames(controller: str) -> list[tuple[np.ndarray, float, float]]:
+    """An episode of the square test under ``controller``: (obs, x_ref, action) per frame."""
     env = gym.make("BallBeam-v0", reference="square")
-    ctrl = make_controller("lqr_fast", env)
+    ctrl = make_controller(controller, env)
     frames: list[tuple[np.ndarray, float, float]] = []
 
     def act(obs: np.ndarray, info: dict) -> np.ndarray:
@@ -72,6 +71,13 @@ def episode() -> list[tuple[np.ndarray, float, float]]:
     ctrl.reset()
     run_episode(env, act, seed=0)
     env.close()
+    return frames
+
+
+@pytest.fixture(scope="module")
+def episode() -> list[tuple[np.ndarray, float, float]]:
+    """The Python lqr_fast's episode of the square test: (obs, x_ref, action) per frame."""
+    frames = _frames("lqr_fast")
     assert len(frames) == 1500
     return frames
 

@@ -26,13 +26,13 @@ from test_export_c import (
     RAM_BUDGET,
     _avr_equals_host,
     _avr_size,
+    _frames,
     _simavr,
     _tools,
 )
 
 import ballbeam_env  # noqa: F401
 from ballbeam_apps.export_c import export_c
-from ballbeam_env.rollout import run_episode
 from controllers import make_controller
 from controllers.ppo import POLICY_FORMAT, ObsLayout
 
@@ -146,23 +146,6 @@ def random_policy(
 
 
 # --- the tests -----------------------------------------------------------------------------
-
-
-def _frames(controller: str) -> list[tuple[np.ndarray, float, float]]:
-    """An episode of the square test under ``controller``: (obs, x_ref, action) per frame."""
-    env = gym.make("BallBeam-v0", reference="square")
-    ctrl = make_controller(controller, env)
-    frames: list[tuple[np.ndarray, float, float]] = []
-
-    def act(obs: np.ndarray, info: dict) -> np.ndarray:
-        action = ctrl.act(obs, info)
-        frames.append((np.array(obs, dtype=np.float32), float(info["x_ref"]), float(action[0])))
-        return action
-
-    ctrl.reset()
-    run_episode(env, act, seed=0)
-    env.close()
-    return frames
 
 
 def _replay(controller: str, frames: list[tuple[np.ndarray, float, float]]) -> np.ndarray:
