@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
 import mujoco
@@ -24,16 +24,14 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from ballbeam_env.bench_file import BenchFile, resolve_bench
 from ballbeam_env.callbacks import check_installed
 from ballbeam_env.checks import choice, flag, mapping, positive_int, real, real_array
-from ballbeam_env.env_frame import TERMINATIONS as _TERMINATIONS
 from ballbeam_env.env_frame import CompiledFrame
 from ballbeam_env.env_observe import Observations
-from ballbeam_env.frame_kernel import ENDED_LEFT_BEAM, ENDED_LEFT_TRAVEL
+from ballbeam_env.env_result import StepResults
 from ballbeam_env.params import bench_params
 from ballbeam_env.physics import BallBeamPhysics, asset_path
 from ballbeam_env.randomization import Randomization, draw_plant, sensor_unit_info
 from ballbeam_env.references import REFERENCE_NAMES, Reference, make_reference
 from ballbeam_env.rewards import RewardWeights, reward, tolerance
-from ballbeam_env.sensor_kernel import STATUS_NAMES
 from ballbeam_env.sensors import SensorPair, SensorParams
 from ballbeam_env.servo import ServoModel, ServoParams
 from ballbeam_env.srv02 import SRV02Model, SRV02Params
@@ -70,7 +68,7 @@ _SENSOR_MODELS: dict[str, tuple[type, type]] = {
 }
 
 
-class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
+class BallBeamEnv(StepResults, Observations, MujocoEnv, utils.EzPickle):
     r"""The UFPA ball & beam bench: keep a steel ball on a reference with a hobby servo.
 
     ## Description
@@ -525,73 +523,6 @@ class BallBeamEnv(Observations, MujocoEnv, utils.EzPickle):
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, truncated, info
-
-    def _end_compiled_frame(
-        self, value: float
-    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """:meth:`_end_frame` of the compiled frame (the UFPA bench, no linkage, sampled at the
-        frame's start): the read-outs, reading, observation, reward and termination in one
-        compiled call (``CompiledFrame.end``); the same values and the same info, key for key."""
-        raw, self._obs_raw = self._obs_raw, None
-        t = float(self.data.time)
-        x_ref = self._x_ref = self.reference(t)
-        obs, out = self._compiled.end(raw, x_ref, value, self._last_action)  # type: ignore[union-attr]
-        return self._compiled_result(obs, t, x_ref, value, out)
-
-    def _compiled_result(
-        self, obs: np.ndarray, t: float, x_ref: float, value: float, out: Sequence[Any]
-    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """The step's result from ``frame_kernel.end_frame``'s values ``out`` (its tuple, or a
-        row of them as floats: ``ballbeam_env.vector`` batches the kernel): the env's state for
-        the next step, the info, the episode's end."""
-        x, theta, range_left, range_right, x_fused, valid, status = out[:7]
-        tracking, tilt, smooth, total, ended, warned = out[7:]
-        self._last_action = value
-        theta_cmd = self._theta_cmd = value * self.command_limit
-        # The readings (range_left ... reading_status) as _observe gives them; _last_readings
-        # is only read by a reset's info, which makes its own.
-        info: dict[str, Any] = {
-            "t": t,
-            "x": x,
-            "x_ref": x_ref,
-            "theta": theta,
-            "theta_cmd": theta_cmd,
-            "action_clipped": self._action_clipped,
-            "range_left": range_left,
-            "range_right": range_right,
-            "x_fused": x_fused,
-            "reading_valid": valid,
-        }
-        if status:  # say why, as the firmware's validity logic sees it
-            info["reading_status"] = STATUS_NAMES[int(status)]
-        if self.sensor_kind != "ideal":
-            self._add_sensor_faults(info)
-        info["reward_tracking"] = tracking
-        info["reward_tilt"] = tilt
-        info["reward_smooth"] = smooth
-        terminated = truncated = False
-        if ended:
-            terminated, info["termination"] = True, _TERMINATIONS[ended]
-        if warned:
-            truncated, info["truncation"] = True, "physics_warning"
-            info["physics_warnings"] = self.physics.warnings()
-        if self.render_mode == "human":
-            self.render()
-        return obs, total, terminated, truncated, info
-
-    def _episode_end(
-        self, info: dict[str, Any], x: float, on_beam: bool, warned: bool
-    ) -> tuple[bool, bool]:
-        """(terminated, truncated), saying why in ``info``."""
-        terminated, truncated = False, False
-        if not on_beam:
-            terminated, info["termination"] = True, _TERMINATIONS[ENDED_LEFT_BEAM]
-        elif abs(x) > self.physics.params.sensed_travel:
-            terminated, info["termination"] = True, _TERMINATIONS[ENDED_LEFT_TRAVEL]
-        if warned:
-            truncated, info["truncation"] = True, "physics_warning"
-            info["physics_warnings"] = self.physics.warnings()
-        return terminated, truncated
 
     def _apply_forces(self) -> None:
         # Rolling resistance: a force against the ball's motion along the beam, refreshed once
