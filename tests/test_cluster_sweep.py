@@ -1,6 +1,6 @@
 """``ballbeam sweep`` on the two-node Ray cluster of ``test_cluster.py`` (one CPU a node).
 
-Tiny ``ballbeam train`` trials (256-1024 steps; an evaluation, three 60 s episodes, is most of a
+Tiny ``ballbeam train`` trials (256-2048 steps; an evaluation, three 60 s episodes, is most of a
 trial's time): four grid trials finish, one per CPU, and name their best; ASHA stops a
 deliberately bad trial after its first evaluation; an interrupted sweep resumes without
 training its finished trials again; Optuna's TPE sampler draws the trials of ``search: optuna``;
@@ -215,18 +215,18 @@ RESUME = (
     SETTINGS
     + """\
 space:
-  timesteps: {grid: [256, 1024]}    # one evaluation, and four
+  timesteps: {grid: [256, 2048]}    # one evaluation, and eight
 search: grid
 early_stopping: false
 """
 )
 
 
-def _wait_for(condition: Any, seconds: float, what: str) -> None:
+def _wait_for(condition: Any, seconds: float, what: str, poll_s: float = 0.5) -> None:
     deadline = time.monotonic() + seconds
     while not condition():
         assert time.monotonic() < deadline, f"timed out waiting for {what}"
-        time.sleep(0.5)
+        time.sleep(poll_s)
 
 
 def _training(run_name: str) -> list[int]:
@@ -257,6 +257,7 @@ def test_interrupted_sweep_resumes(cluster: Any, tmp_path: Path) -> None:
             stdout=log,
             stderr=subprocess.STDOUT,
         )
+    held: list[int] = []
     try:
 
         def run(steps: int) -> Path | None:
@@ -264,7 +265,7 @@ def test_interrupted_sweep_resumes(cluster: Any, tmp_path: Path) -> None:
             return found[0] if found else None
 
         def ready() -> bool:  # the short trial done, the long one checkpointed, not done
-            short, long = run(256), run(1024)
+            short, long = run(256), run(2048)
             return bool(
                 short
                 and long
@@ -272,14 +273,25 @@ def test_interrupted_sweep_resumes(cluster: Any, tmp_path: Path) -> None:
                 and any((long / "checkpoints").glob("state_*_steps.json"))
             )
 
-        _wait_for(ready, 600, "a finished and a checkpointed trial")
+        _wait_for(ready, 600, "a finished and a checkpointed trial", poll_s=0.05)
+        # On an idle machine the long trial's last steps take a few seconds, less than Tune's
+        # shutdown: hold its ``ballbeam train`` still, so that the Ctrl-C lands mid-run. The
+        # sweep's shutdown still ends it (its SIGTERM waits for the SIGCONT, a SIGKILL doesn't).
+        held = _training(run(2048).name)  # type: ignore[union-attr]
+        for pid in held:
+            os.kill(pid, signal.SIGSTOP)
         driver.send_signal(signal.SIGINT)  # Ctrl-C: Tune saves its state and ends the run
         driver.wait(180)
     finally:
         if driver.poll() is None:
             driver.kill()
             driver.wait()
-    short, long = run(256), run(1024)
+        for pid in held:
+            try:
+                os.kill(pid, signal.SIGCONT)
+            except ProcessLookupError:
+                pass
+    short, long = run(256), run(2048)
     assert short and long
     assert not (long / "final" / "final_model.zip").exists(), "the long trial had finished"
     _wait_for(lambda: not _training(long.name), 60, "the interrupted ballbeam train to end")
@@ -301,9 +313,9 @@ def test_interrupted_sweep_resumes(cluster: Any, tmp_path: Path) -> None:
     assert len(sessions) == 2 and sessions[1].endswith("--resume")
     assert "resuming" in log.read_text() and "from 0 steps" not in log.read_text()
     made = sorted(set(_eval_steps(long)))
-    assert made[0] == 256 and made[-1] == 1024
+    assert made[0] == 256 and made[-1] == 2048
     assert rows[long.name]["state"] == "done" and rows[long.name]["evaluations"] == str(len(made))
-    assert float(rows[long.name]["timesteps"]) == 1024
+    assert float(rows[long.name]["timesteps"]) == 2048
 
 
 OPTUNA = (
