@@ -218,6 +218,35 @@ def test_training_reward_is_one_on_target_and_linear_off_it() -> None:
     e.close()
 
 
+def test_the_approach_term_charges_the_error_rate_near_the_target() -> None:
+    weights = {"tracking": 0.0, "tilt": 0.0, "smooth": 0.0}
+    approach = {"approach": 0.4, "approach_scale": 0.05, "approach_speed": 0.1}
+    env = training.TrainingRewardWrapper(
+        gym.make("BallBeam-v0", reference="constant", reference_kwargs={"value": 0.0}),
+        **weights, **approach,
+    )  # fmt: skip
+    env.reset(seed=0)
+    _, first, _, _, info = env.step(np.full(1, 0.15, dtype=np.float32))
+    assert first == 0.0  # no ė on an episode's first step
+    rates, penalties = [], []
+    for _ in range(40):  # the tilt rolls the ball off the target ever faster
+        e0, t0 = info["x"] - info["x_ref"], info["t"]
+        _, reward, terminated, truncated, info = env.step(np.full(1, 0.15, dtype=np.float32))
+        assert not (terminated or truncated)
+        e, rate = info["x"] - info["x_ref"], abs(info["x"] - info["x_ref"] - e0) / (info["t"] - t0)
+        expected = -0.4 * np.exp(-abs(e) / 0.05) * min(rate / 0.1, 1.0)
+        assert reward == pytest.approx(expected, rel=1e-9, abs=1e-12)
+        rates.append(rate)
+        penalties.append(-reward)
+    # The ball accelerates from rest: the charge first grows with ė, then fades with |e|.
+    assert rates[0] < 0.1 < max(rates) and max(penalties) > 0.1 > penalties[-1]
+    env.reset(seed=0)  # a new episode's first step again costs nothing
+    assert env.step(np.full(1, 0.15, dtype=np.float32))[1] == 0.0
+    env.close()
+    with pytest.raises(ValueError, match="approach_speed=0"):
+        training.TrainingRewardWrapper(gym.make("BallBeam-v0"), approach_speed=0.0)
+
+
 def test_mixed_reference_draws_each_kind_within_the_travel() -> None:
     ref = training.MixedReference()
     rng = np.random.default_rng(0)

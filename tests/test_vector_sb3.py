@@ -98,7 +98,7 @@ def test_batched_training_reward_equals_the_wrapper() -> None:
     from ballbeam_env.vector.sb3 import BallBeamSB3VecEnv
 
     weights = {"tracking": 0.3, "scale": 0.2, "precise": 0.5, "precise_scale": 0.007}
-    weights["terminal"] = 5.0
+    weights |= {"terminal": 5.0, "approach": 0.4, "approach_scale": 0.05, "approach_speed": 0.2}
     kwargs = {"reset_noise_scale": 0.2, "randomize": True}
     vector = BallBeamVectorEnv(
         3, max_episode_steps=30, autoreset_mode="SameStep", workers=1, **kwargs

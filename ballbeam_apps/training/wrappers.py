@@ -73,12 +73,18 @@ class TrainingRewardWrapper(gym.Wrapper):
     """A training reward aligned with the evaluation's mean |x − x_ref| (optional).
 
     ``tracking · (1 − min(|e|/scale, 1)) + precise · exp(−|e|/precise_scale)
+    − approach · exp(−|e|/approach_scale) · min(|ė|/approach_speed, 1)
     + tilt · (1 − a²) + smooth · (1 − (Δa/2)²)``, and ``− terminal`` once when the ball is
     lost (the episode terminates). The environment's own tracking term is a
     Gaussian of 5 mm + 100 mm: nearly flat beyond ~150 mm, so the first half of a 350 mm step
     earns almost nothing either way; a linear term rewards every millimetre gained, and the
     optional sharp term (``precise``, e.g. 0.2 over 20 mm) pays for squeezing the limit cycle
-    that backlash and deadband cause near the target. The evaluation never sees this reward.
+    that backlash and deadband cause near the target. The optional approach term charges the
+    rate of the error ė = d(x − x_ref)/dt (over the last step, 0 on an episode's first) near
+    the target: a ball that arrives fast overshoots and leaves the settling band again, which
+    an error-only reward charges too little to outweigh a quicker arrival. Where the reference
+    moves (a sine) it charges the speed relative to the reference, not the ball's own. The
+    evaluation never sees this reward.
 
     Parameters
     ----------
@@ -97,23 +103,31 @@ class TrainingRewardWrapper(gym.Wrapper):
         Its e-folding error, m.
     terminal : float
         Penalty for losing the ball (0 = only the lost future reward).
+    approach : float
+        Weight of the approach term (0 = off).
+    approach_scale : float
+        Its e-folding error, m: where near the target ė is charged.
+    approach_speed : float
+        |ė|, m/s, at which the charge is full.
     """
 
     def __init__(self, env: gym.Env, **weights: float) -> None:
         super().__init__(env)
         self.rule = TrainingReward(**weights)
         self._last = 0.0
+        self._e: tuple[float, float] | None = None  # (t, x − x_ref) of the last step
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict]:
-        self._last = 0.0
+        self._last, self._e = 0.0, None
         return self.env.reset(**kwargs)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         obs, _, terminated, truncated, info = self.env.step(action)
         a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
-        error = abs(info["x"] - info["x_ref"])
-        reward = float(self.rule(a, self._last, error, terminated))
-        self._last = a
+        e, t = info["x"] - info["x_ref"], info["t"]
+        rate = 0.0 if self._e is None else abs(e - self._e[1]) / (t - self._e[0])
+        reward = float(self.rule(a, self._last, abs(e), terminated, rate))
+        self._last, self._e = a, (t, e)
         return obs, reward, terminated, truncated, info
 
 
@@ -129,19 +143,33 @@ class TrainingReward:
     precise: float = 0.0
     precise_scale: float = 0.02
     terminal: float = 0.0
+    approach: float = 0.0
+    approach_scale: float = 0.02
+    approach_speed: float = 0.1
 
     def __post_init__(self) -> None:
-        if self.scale <= 0 or self.precise_scale <= 0:
+        lengths = {
+            "scale": self.scale,
+            "precise_scale": self.precise_scale,
+            "approach_scale": self.approach_scale,
+            "approach_speed": self.approach_speed,
+        }
+        bad = [f"{name}={value}" for name, value in lengths.items() if not value > 0]
+        if bad:
             raise ValueError(
-                f"TrainingRewardWrapper: scale={self.scale} and "
-                f"precise_scale={self.precise_scale} must be > 0 (m)"
+                f"TrainingRewardWrapper: {', '.join(bad)} must be > 0 "
+                "(scale, precise_scale, approach_scale in m; approach_speed in m/s)"
             )
 
-    def __call__(self, a: Any, last: Any, error: Any, terminated: Any) -> Any:
-        """The reward of actions ``a`` (clipped) after ``last``, |x − x_ref| = ``error``, m."""
+    def __call__(self, a: Any, last: Any, error: Any, terminated: Any, rate: Any = 0.0) -> Any:
+        """The reward of actions ``a`` (clipped) after ``last``, |x − x_ref| = ``error``, m,
+        changing at |ė| = ``rate``, m/s."""
         reward = self.tracking * (1.0 - np.minimum(error / self.scale, 1.0))
         if self.precise:
             reward = reward + self.precise * np.exp(-error / self.precise_scale)
+        if self.approach:
+            near = np.exp(-error / self.approach_scale)
+            reward = reward - self.approach * near * np.minimum(rate / self.approach_speed, 1.0)
         reward = reward + self.tilt * (1.0 - a * a) + self.smooth * (1.0 - (0.5 * (a - last)) ** 2)
         return reward - self.terminal * np.asarray(terminated, dtype=float)
 
@@ -160,9 +188,13 @@ def training_reward_vec_env(venv: Any, **weights: float) -> Any:
             self.base = base_vec_env(venv)
             self._a = np.zeros(venv.num_envs)
             self._last = np.zeros(venv.num_envs)
+            # (t, x − x_ref) of each bench's last step; NaN after a reset (ė counts 0 then)
+            self._t = np.full(venv.num_envs, np.nan)
+            self._e = np.zeros(venv.num_envs)
 
         def reset(self) -> np.ndarray:
             self._last[:] = 0.0
+            self._t[:] = np.nan
             return self.venv.reset()
 
         def step_async(self, actions: np.ndarray) -> None:
@@ -178,8 +210,14 @@ def training_reward_vec_env(venv: Any, **weights: float) -> Any:
             ]
             x = np.array([info["x"] for info in steps])
             x_ref = np.array([info["x_ref"] for info in steps])
-            reward = self.rule(self._a, self._last, np.abs(x - x_ref), self.base.terminated)
+            t = np.array([info["t"] for info in steps])
+            e = x - x_ref
+            fresh = np.isnan(self._t)
+            rate = np.abs(e - self._e) / np.where(fresh, 1.0, t - self._t)
+            rate[fresh] = 0.0
+            reward = self.rule(self._a, self._last, np.abs(e), self.base.terminated, rate)
             self._last = np.where(dones, 0.0, self._a)
+            self._t, self._e = np.where(dones, np.nan, t), e
             return obs, reward.astype(np.float32), dones, infos
 
     return TrainingRewardVecEnv()
