@@ -2,9 +2,12 @@
 
 Measures, on this machine:
 
-* environment steps/s for each observation mode on the full bench, one process;
-* the raw ``mj_step`` of the same model with the same substeps and the same command sequence
-  (servo gains in the model, callbacks suspended, ``ctrl`` written once per frame): the floor;
+* environment steps/s for each observation mode on the full bench, one process, commanded by
+  a damped proportional law that keeps the ball on the beam (:class:`BallHolder`: the figure
+  is of env steps, an episode's reset is rare);
+* the raw ``mj_step`` of the same model with the same substeps (servo gains in the model,
+  callbacks suspended, ``ctrl`` written once per frame, a busy command sequence, the ball put
+  back in the middle near an end): the floor;
 * the servo callback's share and the sensor pipeline's share of an environment step;
 * scaling over 1 and 2 processes: independent processes, and gymnasium's AsyncVectorEnv;
 * offscreen render frames/s at 640 × 480 (OSMesa when there is no display);
@@ -36,7 +39,13 @@ import mujoco
 import numpy as np
 
 from ballbeam_apps.help_format import DefaultsHelpFormatter
-from ballbeam_apps.perf_vector import PPO_SUBPROC, PPO_VECTOR, measure_training, measure_vector
+from ballbeam_apps.perf_vector import (
+    PPO_SUBPROC,
+    PPO_VECTOR,
+    BallHolder,
+    measure_training,
+    measure_vector,
+)
 from ballbeam_env.callbacks import callbacks_suspended
 from ballbeam_env.env import BallBeamEnv
 
@@ -57,15 +66,17 @@ def _commands(n: int) -> np.ndarray:
 def _env_runner(obs_mode: str, frames: int) -> tuple[Callable[[], float], Callable[[], None]]:
     """(time one block of ``frames`` env steps, close): full bench, one process."""
     env = BallBeamEnv(obs_mode=obs_mode, reference="sine")
-    actions = [a[None] for a in _commands(frames)]
+    holder = BallHolder(1, env.dt)  # keeps the ball on the beam: env steps, seldom a reset
 
     def run() -> float:
-        env.reset(seed=0)
+        info = env.reset(seed=0)[1]
+        holder.reset(np.array([info["x_fused"]]))
         start = time.perf_counter()
-        for a in actions:
-            _, _, terminated, truncated, _ = env.step(a)
+        for _ in range(frames):
+            a = holder(np.array([info["x_fused"]]), np.array([info["x_ref"]]))[0]
+            _, _, terminated, truncated, info = env.step(a)
             if terminated or truncated:
-                env.reset()
+                info = env.reset()[1]
         return time.perf_counter() - start
 
     return run, env.close

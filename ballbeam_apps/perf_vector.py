@@ -36,11 +36,34 @@ do not help on 2 cores) × 2 048 steps, so that the rollouts and the learner's w
 are the vector run's; only the path of the env steps differs."""
 
 
-def _commands(n: int) -> np.ndarray:
-    k = np.arange(n)
-    return (0.75 * np.sin(2 * np.pi * k / 100.0) + 0.1 * np.sign(np.sin(k / 7.0))).astype(
-        np.float32
-    )
+class BallHolder:
+    """The perf workload's commands: a damped proportional law on the Sharp pair's fused reading
+    (−0.8 per m of error − 2.0 per m/s of its smoothed rate), for a batch of benches.
+
+    It keeps the ball on the beam (about one episode end in 500 bench-steps, the first moments
+    of an episode mostly), so that the figures time env steps, as a training run makes them
+    once its policy holds the ball. An open-loop command sequence loses the ball every ~40
+    steps, and an episode's reset (0.6–0.9 ms) would then be a sixth of the figure.
+    """
+
+    KP, KD, SMOOTHING = 0.8, 2.0, 0.2
+
+    def __init__(self, n: int, dt: float) -> None:
+        self.dt = dt
+        self.prev = np.zeros(n)
+        self.rate = np.zeros(n)
+
+    def reset(self, x: np.ndarray) -> None:
+        self.prev[:] = x
+        self.rate[:] = 0.0
+
+    def __call__(self, x: np.ndarray, x_ref: np.ndarray) -> np.ndarray:
+        """Commands (N, 1), float32, for the readings ``x`` and references ``x_ref`` (m)."""
+        x = np.asarray(x, dtype=np.float64)
+        self.rate += self.SMOOTHING * ((x - self.prev) / self.dt - self.rate)
+        self.prev[:] = x
+        a = np.clip(-(self.KP * (x - x_ref) + self.KD * self.rate), -1.0, 1.0)
+        return a.astype(np.float32).reshape(-1, 1)
 
 
 def _vector_runner(
@@ -49,13 +72,16 @@ def _vector_runner(
     from ballbeam_env.vector import BallBeamVectorEnv
 
     vec = BallBeamVectorEnv(n, workers=workers, reference="sine")
-    actions = [np.full((n, 1), a, dtype=np.float32) for a in _commands(steps)]
+    holder = BallHolder(n, vec.envs[0].dt)
 
     def run() -> tuple[float, float, float]:
-        vec.reset(seed=0)
+        obs, _ = vec.reset(seed=0)
+        holder.reset(obs[:, 2])
         start, cpu, process = time.perf_counter(), time.thread_time(), time.process_time()
-        for a in actions:
-            vec.step(a)  # NEXT_STEP autoreset: a lost ball is reset in the next step
+        for _ in range(steps):
+            # sensor observations: [2] the fused reading, [4] the reference. NEXT_STEP
+            # autoreset: a lost ball is reset in the next step.
+            obs = vec.step(holder(obs[:, 2], obs[:, 4]))[0]
         wall = time.perf_counter() - start
         return wall, time.thread_time() - cpu, time.process_time() - process
 

@@ -28,6 +28,29 @@ def test_measure_vector_gives_every_case() -> None:
     assert all(cores[key] > 0 for key in cpu if key != "raw")
 
 
+def test_the_perf_workload_keeps_the_ball_on_the_beam() -> None:
+    """The figures time env steps, not resets: the workload's law holds the ball (the busy
+    open-loop command sequence the raw physics gets loses it every ~40 steps)."""
+    import numpy as np
+
+    from ballbeam_env.vector import BallBeamVectorEnv
+
+    vec = BallBeamVectorEnv(8, workers=1, reference="sine")
+    holder = perf_vector.BallHolder(8, vec.envs[0].dt)
+    obs, _ = vec.reset(seed=0)
+    holder.reset(obs[:, 2])
+    ends, open_loop_ends = 0, 0
+    for _ in range(1000):  # 20 s of 8 benches
+        obs, _, terminated, truncated, _ = vec.step(holder(obs[:, 2], obs[:, 4]))
+        ends += int((terminated | truncated).sum())
+    vec.reset(seed=0)
+    for a in perf._commands(1000):
+        _, _, terminated, truncated, _ = vec.step(np.full((8, 1), a, dtype=np.float32))
+        open_loop_ends += int((terminated | truncated).sum())
+    vec.close()
+    assert ends <= 8000 / 200 and open_loop_ends >= 8000 / 60, (ends, open_loop_ends)
+
+
 def test_measure_training_runs_ballbeam_train_and_reads_its_rate(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
