@@ -73,8 +73,7 @@ def _env_runner(obs_mode: str, frames: int) -> tuple[Callable[[], float], Callab
         holder.reset(np.array([info["x_fused"]]))
         start = time.perf_counter()
         for _ in range(frames):
-            a = holder(np.array([info["x_fused"]]), np.array([info["x_ref"]]))[0]
-            _, _, terminated, truncated, info = env.step(a)
+            _, _, terminated, truncated, info = env.step(holder.one(info["x_fused"], info["x_ref"]))
             if terminated or truncated:
                 info = env.reset()[1]
         return time.perf_counter() - start

@@ -52,10 +52,12 @@ class BallHolder:
         self.dt = dt
         self.prev = np.zeros(n)
         self.rate = np.zeros(n)
+        self._one = (0.0, 0.0)  # (prev, rate) of :meth:`one`
 
     def reset(self, x: np.ndarray) -> None:
         self.prev[:] = x
         self.rate[:] = 0.0
+        self._one = (float(self.prev[0]), 0.0)
 
     def __call__(self, x: np.ndarray, x_ref: np.ndarray) -> np.ndarray:
         """Commands (N, 1), float32, for the readings ``x`` and references ``x_ref`` (m)."""
@@ -64,6 +66,15 @@ class BallHolder:
         self.prev[:] = x
         a = np.clip(-(self.KP * (x - x_ref) + self.KD * self.rate), -1.0, 1.0)
         return a.astype(np.float32).reshape(-1, 1)
+
+    def one(self, x: float, x_ref: float) -> np.ndarray:
+        """The command (1,), float32, of a single bench, in scalar arithmetic: in the timed
+        loop a batch's NumPy calls would cost more than the env's own Python."""
+        prev, rate = self._one
+        rate += self.SMOOTHING * ((x - prev) / self.dt - rate)
+        self._one = (x, rate)
+        a = -(self.KP * (x - x_ref) + self.KD * rate)
+        return np.array([min(max(a, -1.0), 1.0)], dtype=np.float32)
 
 
 def _vector_runner(

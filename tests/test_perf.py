@@ -49,6 +49,12 @@ def test_the_perf_workload_keeps_the_ball_on_the_beam() -> None:
         open_loop_ends += int((terminated | truncated).sum())
     vec.close()
     assert ends <= 8000 / 200 and open_loop_ends >= 8000 / 60, (ends, open_loop_ends)
+    # The single bench's scalar form is the same law.
+    single = perf_vector.BallHolder(1, 0.02)
+    single.reset(np.array([0.01]))
+    holder.reset(np.full(8, 0.01))
+    for x, x_ref in ((0.02, 0.0), (0.05, 0.1), (-0.03, 0.1)):
+        assert single.one(x, x_ref)[0] == holder(np.full(8, x), np.full(8, x_ref))[0, 0]
 
 
 def test_measure_training_runs_ballbeam_train_and_reads_its_rate(
