@@ -53,6 +53,7 @@ class BallHolder:
         self.prev = np.zeros(n)
         self.rate = np.zeros(n)
         self._one = (0.0, 0.0)  # (prev, rate) of :meth:`one`
+        self._one_out = np.zeros(1, np.float32)
 
     def reset(self, x: np.ndarray) -> None:
         self.prev[:] = x
@@ -68,13 +69,15 @@ class BallHolder:
         return a.astype(np.float32).reshape(-1, 1)
 
     def one(self, x: float, x_ref: float) -> np.ndarray:
-        """The command (1,), float32, of a single bench, in scalar arithmetic: in the timed
-        loop a batch's NumPy calls would cost more than the env's own Python."""
+        """The command (1,), float32, of a single bench, in scalar arithmetic (in the timed
+        loop a batch's NumPy calls would cost more than the env's own Python), in one array
+        that each call rewrites."""
         prev, rate = self._one
         rate += self.SMOOTHING * ((x - prev) / self.dt - rate)
         self._one = (x, rate)
         a = -(self.KP * (x - x_ref) + self.KD * rate)
-        return np.array([min(max(a, -1.0), 1.0)], dtype=np.float32)
+        self._one_out[0] = min(max(a, -1.0), 1.0)
+        return self._one_out
 
 
 def _vector_runner(
