@@ -38,15 +38,18 @@ are the vector run's; only the path of the env steps differs."""
 
 class BallHolder:
     """The perf workload's commands: a damped proportional law on the Sharp pair's fused reading
-    (−0.8 per m of error − 2.0 per m/s of its smoothed rate), for a batch of benches.
+    toward half the reference (−0.8 per m of error − 2.0 per m/s of its smoothed rate), for a
+    batch of benches.
 
-    It keeps the ball on the beam (about one episode end in 500 bench-steps, the first moments
-    of an episode mostly), so that the figures time env steps, as a training run makes them
-    once its policy holds the ball. An open-loop command sequence loses the ball every ~40
-    steps, and an episode's reset (0.6–0.9 ms) would then be a sixth of the figure.
+    It keeps the ball rolling across the middle of the beam (the env's ±200 mm sine reference
+    halved: no episode ended in 1 500 steps of 16 benches), so that the figures time env steps,
+    as a training run makes them once its policy holds the ball. An open-loop command sequence
+    loses the ball every ~40 steps, and an episode's reset (0.6–0.9 ms) would then be a sixth
+    of the figure; the full reference, which this law overshoots at its peaks, lost it about
+    every 300 bench-steps.
     """
 
-    KP, KD, SMOOTHING = 0.8, 2.0, 0.2
+    KP, KD, SMOOTHING, TARGET = 0.8, 2.0, 0.2, 0.5
 
     def __init__(self, n: int, dt: float) -> None:
         self.dt = dt
@@ -65,7 +68,7 @@ class BallHolder:
         x = np.asarray(x, dtype=np.float64)
         self.rate += self.SMOOTHING * ((x - self.prev) / self.dt - self.rate)
         self.prev[:] = x
-        a = np.clip(-(self.KP * (x - x_ref) + self.KD * self.rate), -1.0, 1.0)
+        a = np.clip(-(self.KP * (x - self.TARGET * x_ref) + self.KD * self.rate), -1.0, 1.0)
         return a.astype(np.float32).reshape(-1, 1)
 
     def one(self, x: float, x_ref: float) -> np.ndarray:
@@ -75,7 +78,7 @@ class BallHolder:
         prev, rate = self._one
         rate += self.SMOOTHING * ((x - prev) / self.dt - rate)
         self._one = (x, rate)
-        a = -(self.KP * (x - x_ref) + self.KD * rate)
+        a = -(self.KP * (x - self.TARGET * x_ref) + self.KD * rate)
         self._one_out[0] = min(max(a, -1.0), 1.0)
         return self._one_out
 

@@ -48,7 +48,7 @@ def test_the_perf_workload_keeps_the_ball_on_the_beam() -> None:
         _, _, terminated, truncated, _ = vec.step(np.full((8, 1), a, dtype=np.float32))
         open_loop_ends += int((terminated | truncated).sum())
     vec.close()
-    assert ends <= 8000 / 200 and open_loop_ends >= 8000 / 60, (ends, open_loop_ends)
+    assert ends <= 2 and open_loop_ends >= 8000 / 60, (ends, open_loop_ends)
     # The single bench's scalar form is the same law.
     single = perf_vector.BallHolder(1, 0.02)
     single.reset(np.array([0.01]))
