@@ -41,7 +41,8 @@ ACTION_TOLERANCE = 0.01
 (0.0025 each), 0.5 % of the action's range. Its sources are the int8 weights after the first
 layer (a row's step is 1/254 of its largest weight), the Q7 activations (±1/254) and the tanh
 table (steps of 1/128 of the pre-activation); the first layer's int16 weights add ~1e-4.
-Measured worst over an episode: 0.0062 for the shipped ``ppo`` on its own square episode,
+Measured worst over an episode: 0.0083 for the shipped ``ppo`` on its own square episode (0.0054 and
+0.0062 for earlier trained policies of its shape),
 0.0039 for the random network here, 0.0078 for the cancelling one (int8 first-layer weights:
 0.044, 0.0041, 0.022)."""
 

@@ -4,7 +4,7 @@
 # Sized for 30 min on 2 cores with the native vector env (docs/learning.md).
 BallBeam-v0:
   n_envs: 32                # one vector env, 32 benches; 8192 samples per rollout
-  n_timesteps: !!float 3e6
+  n_timesteps: !!float 4.5e6
   policy: MlpPolicy
   frame_stack: 16           # 320 ms: ~4 updates of each Sharp sensor, and the last 16 commands
   env_kwargs:
@@ -12,20 +12,23 @@ BallBeam-v0:
     reference: mixed        # random steps, squares and sines of random size and period
     randomization:
       recalibrate_sensors: true  # the firmware's table is each drawn unit's own (as evaluated)
-  reward:                   # TrainingRewardWrapper: linear tracking + exp(−|e|/5 mm) near target
+  reward:                   # TrainingRewardWrapper: linear tracking + a sharp hold near target
     tracking: 1.0
     scale: 0.25
-    precise: 0.5
-    precise_scale: 0.005
+    precise: 2.0            # 2 exp(−|e|/4 mm): the hold inside the 7 mm settling band
+    precise_scale: 0.004
+    approach: 0.2           # − 0.2 exp(−|e|/20 mm) min(|ė|/0.1 m/s, 1): arriving fast overshoots
+    approach_scale: 0.02
+    approach_speed: 0.1
     tilt: 0.05
     smooth: 0.05
-    terminal: 30.0          # once, when the ball is lost: ~20 steps of full reward
+    terminal: 30.0          # once, when the ball is lost
   normalize:
     norm_obs: true
     norm_reward: true
   n_steps: 256
   batch_size: 2048
-  gamma: 0.985              # 1.3 s horizon: a 350 mm transfer takes ~1 s
+  gamma: 0.99               # 2 s horizon: a 350 mm transfer and its landing
   gae_lambda: 0.95
   n_epochs: 5
   learning_rate: lin_5e-4
