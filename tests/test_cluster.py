@@ -21,7 +21,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -245,21 +245,25 @@ def _descends_from(pid: int, ancestor: int) -> bool:
     return False
 
 
-def _episode_workers() -> list[int]:
-    """Our cluster's worker processes running an episode task now (Ray names them so)."""
+def our_processes(match: Callable[[list[bytes]], bool]) -> list[int]:
+    """This test process's descendants (its cluster's, its drivers') whose argv ``match``
+    accepts: never another process of the machine."""
     found = []
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
             continue
         try:
-            cmdline = (entry / "cmdline").read_bytes()
+            argv = (entry / "cmdline").read_bytes().split(b"\0")
         except OSError:
             continue
-        if cmdline.startswith(b"ray::record_on_worker") and _descends_from(
-            int(entry.name), os.getpid()
-        ):
+        if match(argv) and _descends_from(int(entry.name), os.getpid()):
             found.append(int(entry.name))
     return found
+
+
+def _episode_workers() -> list[int]:
+    """Our cluster's worker processes running an episode task now (Ray names them so)."""
+    return our_processes(lambda argv: argv[0].startswith(b"ray::record_on_worker"))
 
 
 def test_ray_benchmark_survives_a_killed_worker(cluster: Any, tmp_path: Path) -> None:

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from test_cluster import two_nodes
+from test_cluster import our_processes, two_nodes
 
 SETTINGS = """\
 algo: ppo
@@ -230,16 +230,8 @@ def _wait_for(condition: Any, seconds: float, what: str, poll_s: float = 0.5) ->
 
 
 def _training(run_name: str) -> list[int]:
-    """Processes running ``ballbeam train`` into the run ``run_name``."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        try:
-            cmdline = (entry / "cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if b"train" in cmdline and run_name.encode() in cmdline:
-            found.append(int(entry.name))
-    return found
+    """Our processes running ``ballbeam train`` into the run ``run_name``."""
+    return our_processes(lambda argv: b"train" in argv and run_name.encode() in argv)
 
 
 def test_interrupted_sweep_resumes(cluster: Any, tmp_path: Path) -> None:
@@ -264,13 +256,22 @@ def test_interrupted_sweep_resumes(cluster: Any, tmp_path: Path) -> None:
             found = [p for p in (out / "runs").glob(f"timesteps{steps}_*") if p.is_dir()]
             return found[0] if found else None
 
-        def ready() -> bool:  # the short trial done, the long one checkpointed, not done
+        def evaluated(trial: Path, steps: int) -> bool:  # eval.csv may be mid-append
+            try:
+                return steps in _eval_steps(trial)
+            except (OSError, ValueError, KeyError):
+                return False
+
+        def ready() -> bool:
+            """The short trial done; the long one checkpointed and its first evaluation made
+            (stopped between the two, it would resume after that step and never make it)."""
             short, long = run(256), run(2048)
             return bool(
                 short
                 and long
                 and (short / "final" / "final_model.zip").is_file()
                 and any((long / "checkpoints").glob("state_*_steps.json"))
+                and evaluated(long, 256)
             )
 
         _wait_for(ready, 600, "a finished and a checkpointed trial", poll_s=0.05)
