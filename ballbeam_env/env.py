@@ -506,13 +506,9 @@ class BallBeamEnv(StepResults, Observations, MujocoEnv, utils.EzPickle):
         self._obs_raw = None
         t = physics.time
         self._x_ref = self.reference(t)
-        if self._compiled is not None:
-            x, v, theta, rate, on_beam, warned = self._compiled.after()
-            state: tuple[float, float, float, float] | None = (x, v, theta, rate)
-        else:
-            x, theta, state = physics.ball_position(), physics.beam_angle(), None
-            on_beam, warned = physics.ball_on_beam(), physics.has_warnings()
-        obs, self._last_readings = self._observe(obs_raw, last_action=value, state=state)
+        x, theta = physics.ball_position(), physics.beam_angle()
+        on_beam, warned = physics.ball_on_beam(), physics.has_warnings()
+        obs, self._last_readings = self._observe(obs_raw, last_action=value)
         reward, reward_info = self._get_rew(value, x)
         self._last_action = value
         self._theta_cmd = value * self.command_limit

@@ -173,10 +173,6 @@ class CompiledFrame:
             last_action,
         )
 
-    def after(self) -> tuple[float, float, float, float, bool, bool]:
-        """(x, ẋ, θ, θ̇, ball on the beam, any MuJoCo warning) after the frame's physics."""
-        return fk.after_frame(self._servo[0], self._servo[1], self._warnings, self._geo)
-
 
 def _pair_arrays(pair: Any) -> tuple:
     """``frame_kernel.begin_frame``'s ``pair``: the arrays of a SensorPair's episode."""

@@ -62,9 +62,8 @@ class Observations:
         self,
         raw: np.ndarray | float | tuple[float, float],
         last_action: float = 0.0,
-        state: tuple[float, float, float, float] | None = None,
     ) -> tuple[np.ndarray, dict]:
-        """The observation and the readings for ``info``; ``state``: (x, ẋ, θ, θ̇) if known."""
+        """The observation and the readings for ``info``."""
         physics = self.physics
         x_ref = self._x_ref
         if self._track:
@@ -100,13 +99,12 @@ class Observations:
         if self.obs_mode == "adc":
             obs = np.asarray(raw, dtype=self.observation_space.dtype)
         elif self.obs_mode == "state":
-            if state is None:
-                state = (
-                    physics.ball_position(),
-                    physics.ball_velocity(),
-                    physics.beam_angle(),
-                    physics.beam_rate(),
-                )
+            state = (
+                physics.ball_position(),
+                physics.ball_velocity(),
+                physics.beam_angle(),
+                physics.beam_rate(),
+            )
             obs = np.array([*state, x_ref], dtype=np.float32)
         else:
             obs = np.array(

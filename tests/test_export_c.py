@@ -82,9 +82,10 @@ def episode() -> list[tuple[np.ndarray, float, float]]:
     return frames
 
 
-def _replay(folder: Path, frames: list[tuple[np.ndarray, float, float]]) -> np.ndarray:
+def _replay(controller: str, frames: list[tuple[np.ndarray, float, float]]) -> np.ndarray:
+    """``controller``'s actions on the recorded observations, less the recorded actions."""
     env = gym.make("BallBeam-v0", reference="square")
-    ctrl = make_controller(f"c:{folder}", env)
+    ctrl = make_controller(controller, env)
     ctrl.reset()
     diff = np.array([float(ctrl.act(o, {"x_ref": r})[0]) - a for o, r, a in frames])
     env.close()
@@ -92,14 +93,14 @@ def _replay(folder: Path, frames: list[tuple[np.ndarray, float, float]]) -> np.n
 
 
 def test_binary64_build_equals_the_python_controller(export_dir, episode, tmp_path):
-    diff = _replay(_build(export_dir, tmp_path / "d", "REAL=double"), episode)
+    diff = _replay(f"c:{_build(export_dir, tmp_path / 'd', 'REAL=double')}", episode)
     assert np.max(np.abs(diff)) <= 1e-9
 
 
 @pytest.mark.parametrize("capacity", ["host", "avr"])
 def test_binary32_build_within_its_rounding(export_dir, episode, tmp_path, capacity):
     folder = _build(export_dir, tmp_path / capacity, f"CAPACITY={capacity}")
-    diff = np.abs(_replay(folder, episode))
+    diff = np.abs(_replay(f"c:{folder}", episode))
     flipped = diff > 1e-4
     assert flipped.mean() <= 0.08, f"{flipped.sum()} of {diff.size} frames differ by > 1e-4"
     assert diff.max() <= 0.03  # one dead-band push (4.5 µs = 0.0225) and a tick

@@ -17,7 +17,6 @@ import sys
 import zipfile
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import pytest
 from test_export_c import (
@@ -27,13 +26,13 @@ from test_export_c import (
     _avr_equals_host,
     _avr_size,
     _frames,
+    _replay,
     _simavr,
     _tools,
 )
 
 import ballbeam_env  # noqa: F401
 from ballbeam_apps.export_c import export_c
-from controllers import make_controller
 from controllers.ppo import POLICY_FORMAT, ObsLayout
 
 ACTION_TOLERANCE = 0.01
@@ -147,16 +146,6 @@ def random_policy(
 
 
 # --- the tests -----------------------------------------------------------------------------
-
-
-def _replay(controller: str, frames: list[tuple[np.ndarray, float, float]]) -> np.ndarray:
-    """``controller``'s actions on the recorded observations, less the recorded actions."""
-    env = gym.make("BallBeam-v0", reference="square")
-    ctrl = make_controller(controller, env)
-    ctrl.reset()
-    diff = np.array([float(ctrl.act(o, {"x_ref": r})[0]) - a for o, r, a in frames])
-    env.close()
-    return diff
 
 
 @pytest.fixture(scope="module")

@@ -158,7 +158,7 @@ def _validate(config: BenchmarkConfig) -> None:
             )
     registry = registered_controllers()
     for spec in config.controllers:
-        if spec in ("ppo", "ppo_residual") and spec in registry:
+        if spec in registry:  # a registered name that loads a shipped policy file
             policy = policy_file(spec)
             if policy is not None and not policy.is_file():
                 others = [c for c in config.controllers if c != spec] or ["pd"]

@@ -212,8 +212,8 @@ def _neurons(
 
 
 def mlp_definitions(policy: Any) -> tuple[list[str], list[str], dict[str, Any]]:
-    """(macro lines, array lines, card info) of ``ctl_params.h`` for a policy or an MLPSpec."""
-    spec = policy if isinstance(policy, MLPSpec) else MLPSpec.from_policy(policy)
+    """(macro lines, array lines, card info) of ``ctl_params.h`` for a policy controller."""
+    spec = MLPSpec.from_policy(policy)
     if spec.activation not in ("Tanh", "ReLU"):
         raise ValueError(f"export-c: activation {spec.activation!r}; allowed: Tanh, ReLU")
     if not spec.layers:
