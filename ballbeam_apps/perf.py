@@ -14,7 +14,8 @@ Measures, on this machine:
 * the native vector env (``ballbeam_env.vector``): µs per bench-step for N = 1, 8, 32, 64
   benches and 1 or 2 worker threads, against raw physics;
 * PPO training throughput of whole ``ballbeam train`` runs, the native vector env against
-  SB3's ``SubprocVecEnv`` (:mod:`ballbeam_apps.perf_vector`), if stable-baselines3 is installed.
+  SB3's ``SubprocVecEnv`` (:mod:`ballbeam_apps.perf_vector`), and the learner alone over an env
+  that costs nothing, with the bound it sets, if stable-baselines3 is installed.
 
 It prints a table with the ratios against the speed targets: an environment step at most
 1.3 × the raw physics (by the wall clock and by the thread's CPU time, which a busy machine
@@ -40,11 +41,13 @@ import numpy as np
 
 from ballbeam_apps.help_format import DefaultsHelpFormatter
 from ballbeam_apps.perf_vector import (
+    PPO_FREE,
     PPO_SUBPROC,
     PPO_VECTOR,
     BallHolder,
     measure_training,
     measure_vector,
+    throughput_bound,
 )
 from ballbeam_env.callbacks import callbacks_suspended
 from ballbeam_env.env import BallBeamEnv
@@ -259,6 +262,22 @@ def _print_vector(frames: int, bench_steps: int, rounds: int) -> None:
         )
 
 
+def _print_learner_ceiling(steps: int, raw_us: float, subproc: float | None) -> None:
+    """The learner alone (``--set vec_env=free``) and the most any env path could train at:
+    the learner plus the raw physics split ideally over the cores."""
+    ceiling = measure_training(steps, PPO_FREE)
+    if ceiling is None:
+        return
+    cores = os.cpu_count() or 1
+    bound = throughput_bound(ceiling, raw_us, cores)
+    print(f"PPO learner alone (an env that costs nothing): {ceiling:.0f} env steps/s")
+    versus = f" = {bound / subproc:.2f} × SubprocVecEnv" if subproc else ""
+    print(
+        f"  + each env step at the raw physics ({raw_us:.1f} µs) split over {cores} cores: "
+        f"at most {bound:.0f} env steps/s{versus}"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="ballbeam perf",
@@ -352,6 +371,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  (ballbeam train --set {' '.join(PPO_VECTOR)}; --set {' '.join(PPO_SUBPROC)})")
         if vector and subproc:
             print(f"PPO training: vector env / SubprocVecEnv = {vector / subproc:.2f} × (≥ 7)")
+        _print_learner_ceiling(args.ppo_steps, raw_us, subproc)
     print(f"load average at the end {os.getloadavg()[0]:.2f}")
     return 0
 

@@ -5,7 +5,8 @@
   (each case keeps its best round), as ratios to raw.
 * PPO training throughput, the wall clock of whole ``ballbeam train`` runs (rollouts and
   learner) of the shipped plain policy's configuration (``ppo.yml``),
-  once over the native vector env and once over SB3's ``SubprocVecEnv``, in the same run.
+  once over the native vector env and once over SB3's ``SubprocVecEnv``, in the same run; and
+  once over an env that costs nothing (the learner alone), with the bound it sets.
 """
 
 from __future__ import annotations
@@ -21,10 +22,12 @@ from collections.abc import Callable
 import numpy as np
 
 __all__ = [
+    "PPO_FREE",
     "PPO_SUBPROC",
     "PPO_VECTOR",
     "measure_training",
     "measure_vector",
+    "throughput_bound",
 ]
 
 PPO_VECTOR = ("vec_env=vector",)
@@ -34,6 +37,21 @@ PPO_SUBPROC = ("vec_env=subproc", "n_envs=4", "n_steps=2048")
 """``--set`` of the ``SubprocVecEnv`` run: the same configuration on 4 worker processes (more
 do not help on 2 cores) × 2 048 steps, so that the rollouts and the learner's work per sample
 are the vector run's; only the path of the env steps differs."""
+
+
+PPO_FREE = ("vec_env=free",)
+"""``--set`` of the learner alone: the vector run's configuration over an env that costs nothing
+(``ballbeam_apps.training.free_env``), the ceiling of any env path's throughput."""
+
+
+def throughput_bound(ceiling: float, raw_us: float, cores: int) -> float:
+    """Env steps/s of PPO training at most: the learner alone at ``ceiling`` steps/s, plus each
+    env step costing only the raw physics ``raw_us`` µs split ideally over ``cores`` cores.
+
+    The learner and the env steps take turns (PPO collects a rollout, then updates), so
+    their times per env step add: ``1 / (1 / ceiling + raw_us / cores)``.
+    """
+    return 1.0 / (1.0 / ceiling + raw_us * 1e-6 / cores)
 
 
 class BallHolder:

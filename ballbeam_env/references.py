@@ -111,6 +111,10 @@ class _RandomSteps(Reference):
     _times: np.ndarray = field(default_factory=lambda: np.zeros(1), repr=False)
     _values: np.ndarray = field(default_factory=lambda: np.zeros(1), repr=False)
     _rng: np.random.Generator | None = field(default=None, repr=False)
+    _segment: tuple[float, float, float] = field(
+        default=(math.inf, -math.inf, 0.0), repr=False, compare=False
+    )
+    """(start, end, value) of the last segment read: the next call's, at a step's later time."""
 
     # Enough segments for 10 minutes; extended on demand for longer episodes.
     _BLOCK = 128
@@ -119,6 +123,7 @@ class _RandomSteps(Reference):
         self._rng = rng
         self._times = np.zeros(1)
         self._values = np.zeros(0)
+        self._segment = (math.inf, -math.inf, 0.0)
         self._extend()
 
     def _extend(self) -> None:
@@ -129,11 +134,18 @@ class _RandomSteps(Reference):
         self._values = np.concatenate([self._values, values])
 
     def __call__(self, t: float) -> float:
+        start, end, value = self._segment
+        if start <= t < end:  # the segment of the last call (an env's steps: most calls)
+            return value
         if not self._values.size:
             self.reset(np.random.default_rng(0))
         while t >= self._times[-1]:
             self._extend()
-        return float(self._values[np.searchsorted(self._times, t, side="right") - 1])
+        i = int(np.searchsorted(self._times, t, side="right")) - 1
+        value = float(self._values[i])
+        if i >= 0:
+            self._segment = (float(self._times[i]), float(self._times[i + 1]), value)
+        return value
 
 
 @dataclass

@@ -15,6 +15,7 @@ import pytest
 
 import ballbeam_env  # noqa: F401 - registers the ids
 from ballbeam_env.env import BallBeamEnv
+from ballbeam_env.references import make_reference
 from ballbeam_env.rollout import run_episode
 
 
@@ -268,6 +269,23 @@ def test_timing_sampling_to_pulse_takes_one_frame() -> None:
         # The reading is where the ball was when this step's frame began, not where it is now.
         assert obs[2] == pytest.approx(x_end_of_previous_frame, abs=1e-7)
         assert abs(info["x"] - x_end_of_previous_frame) > 1e-6
+
+
+def test_random_steps_hold_each_drawn_set_point_for_its_drawn_time() -> None:
+    """The random-step reference: set-point i (uniform in ±amplitude) from the sum of the
+    first i holds (each uniform in hold_min–hold_max) until the next; read at a step's times
+    and at random ones, earlier ones too (its last segment is remembered between calls)."""
+    ref = make_reference("random_steps", {"amplitude": 0.1, "hold_min": 1.0, "hold_max": 2.0})
+    ref.reset(np.random.default_rng(4))
+    rng = np.random.default_rng(4)  # the same draws: the first block of 128 segments
+    holds, values = rng.uniform(1.0, 2.0, 128), rng.uniform(-0.1, 0.1, 128)
+    starts = np.concatenate([[0.0], np.cumsum(holds)])
+    times = np.concatenate([np.arange(0.0, 120.0, 0.02), rng.uniform(0.0, 120.0, 2000)])
+    for t in times:
+        i = int(np.searchsorted(starts, t, side="right")) - 1
+        assert ref(float(t)) == values[i], t
+    assert 1.0 <= np.diff(starts).min() and np.diff(starts).max() <= 2.0
+    assert ref(float(starts[3])) == values[3] != values[2]  # a segment starts at its time
 
 
 def test_reward_is_the_sum_of_its_parts_and_in_unit_range() -> None:

@@ -139,6 +139,33 @@ def test_the_plain_configuration_trains_bit_for_bit_again(tmp_path: Path) -> Non
     assert any(not np.array_equal(first[k], other[k]) for k in first)
 
 
+def test_free_env_times_the_learner_alone(tmp_path: Path) -> None:
+    """``--vec-env free``: the plain configuration's learner over an env that costs nothing
+    (a fixed observation of the training env's shape, no reward, no episode end) runs the
+    whole schedule, reports its rate and trains a policy of the real env's layout."""
+    from ballbeam_apps.training.free_env import FreeVecEnv
+    from controllers.numpy_policy import read_state_dict
+
+    args = [
+        "--config", "ppo", "--seed", "3", "--log-dir", str(tmp_path), "--run-name", "free",
+        "--no-eval", "--no-progress", "--timesteps", "1024", "--vec-env", "free",
+        "--set", "n_envs=4", "n_steps=128", "batch_size=256", "n_epochs=1",
+    ]  # fmt: skip
+    assert training.main(args) == 0
+    config = json.loads((tmp_path / "free" / "config.json").read_text())
+    assert config["run"]["vec_env"] == "free"
+    weights = read_state_dict(tmp_path / "free" / "final" / "final_model.zip")
+    first = next(v for k, v in weights.items() if k.endswith("policy_net.0.weight"))
+    layout = envs.make_env_fn("BallBeam-v0", {}, 16, 0)()
+    assert first.shape[1] == layout.observation_space.shape[0] == 96  # 16 frames of 6
+    layout.close()
+    free = FreeVecEnv(3, layout.observation_space, layout.action_space)
+    obs = free.reset()
+    step = free.step(np.zeros((3, 1), np.float32))
+    np.testing.assert_array_equal(step[0], obs)  # the same observation at every step
+    assert not step[1].any() and not step[2].any() and step[3] == [{}, {}, {}]
+
+
 def test_resume_without_checkpoint_names_the_folder(tmp_path: Path) -> None:
     with pytest.raises(SystemExit, match=r"no checkpoint in .*empty.*checkpoints"):
         training.main(["--log-dir", str(tmp_path), "--run-name", "empty", "--resume"])

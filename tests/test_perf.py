@@ -85,3 +85,11 @@ def test_perf_prints_the_vector_table(capsys: pytest.CaptureFixture) -> None:
     assert "native vector env (ballbeam_env.vector)" in out
     for n in (1, 8, 32, 64):
         assert any(line.split()[:1] == [str(n)] for line in out.splitlines())
+
+
+def test_the_throughput_bound_adds_the_learner_and_the_physics_per_step() -> None:
+    # A learner at 20 000 steps/s (50 µs a step) and 80 µs of physics over 2 cores (40 µs):
+    # 90 µs a step, 11 111 steps/s; more cores only shrink the physics' share.
+    assert perf_vector.throughput_bound(20_000.0, 80.0, 2) == pytest.approx(1e6 / 90.0)
+    assert perf_vector.throughput_bound(20_000.0, 80.0, 8) == pytest.approx(1e6 / 60.0)
+    assert perf_vector.throughput_bound(20_000.0, 0.0, 2) == pytest.approx(20_000.0)

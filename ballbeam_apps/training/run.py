@@ -49,7 +49,7 @@ from controllers.ppo import ObsLayout, algorithm_class
 
 __all__ = ["VEC_ENVS", "build_parser", "main"]
 
-VEC_ENVS = ("vector", "subproc", "dummy")
+VEC_ENVS = ("vector", "subproc", "dummy", "free")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -93,7 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
         choices=VEC_ENVS,
         default=None,
         help="vector: all benches in this process (ballbeam_env.vector, threads); subproc: "
-        "SB3's SubprocVecEnv of single envs; dummy: SB3's DummyVecEnv (default: the yml's "
+        "SB3's SubprocVecEnv of single envs; dummy: SB3's DummyVecEnv; free: an env that "
+        "costs nothing and teaches nothing, to time the learner alone (default: the yml's "
         "vec_env, else vector)",
     )
     p.add_argument(
@@ -226,12 +227,16 @@ def _vec_env(
         make_env_fn(args.env, run["env_kwargs"], n_stack, i, reward, residual)
         for i in range(n_envs)
     ]
-    if run["vec_env"] == "subproc" and n_envs > 1:
+    probe = fns[0]()  # the layout as the workers see it
+    layout = probe.layout if isinstance(probe, HistoryWrapper) else ObsLayout.for_env(probe, 1)
+    if run["vec_env"] == "free":  # the learner alone (ballbeam perf)
+        from ballbeam_apps.training.free_env import FreeVecEnv
+
+        raw = FreeVecEnv(n_envs, probe.observation_space, probe.action_space)
+    elif run["vec_env"] == "subproc" and n_envs > 1:
         raw = SubprocVecEnv(fns, start_method="forkserver")
     else:
         raw = DummyVecEnv(fns)
-    probe = fns[0]()  # the layout as the workers see it
-    layout = probe.layout if isinstance(probe, HistoryWrapper) else ObsLayout.for_env(probe, 1)
     probe.close()
     return raw, layout
 

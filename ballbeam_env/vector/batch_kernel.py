@@ -12,18 +12,14 @@ in parallel, as their physics does.
 
 from __future__ import annotations
 
-import ctypes
-import glob
 import math
-import os
 
-import mujoco
 import numpy as np
-from numba import carray, njit, types
-from numba.core import cgutils
-from numba.extending import intrinsic
+from numba import carray, njit
 
 from ballbeam_env import frame_kernel as fk
+from ballbeam_env import native_step
+from ballbeam_env.native_step import pointer as _pointer
 
 __all__ = ["DIM_FIELDS", "N_OUT", "PTR_FIELDS", "begin_frames", "end_frames", "physics"]
 
@@ -109,18 +105,6 @@ DIM_FIELDS = (
 ) = range(len(DIM_FIELDS))
 N_OUT = 13
 """Values per bench of :func:`end_frames`: ``frame_kernel.end_frame``'s, as floats."""
-
-
-@intrinsic
-def _pointer(typingctx: object, address: types.Type) -> tuple:
-    """An address (an integer) as a ``void *``, for ``numba.carray``."""
-    if not isinstance(address, types.Integer):
-        return None
-
-    def codegen(context: object, builder: object, signature: object, args: tuple) -> object:
-        return builder.inttoptr(args[0], cgutils.voidptr_t)  # type: ignore[attr-defined]
-
-    return types.voidptr(address), codegen
 
 
 @njit(cache=True, inline="always")
@@ -255,39 +239,23 @@ def end_frames(
         row[7], row[8], row[9], row[10], row[11], row[12] = r[7], r[8], r[9], r[10], r[11], r[12]
 
 
-def _mujoco_library() -> ctypes.CDLL | None:
-    """The MuJoCo library the bindings loaded (the same handle: one set of globals, the control
-    callback among them), or None where it cannot be found."""
-    folder = os.path.dirname(mujoco.__file__)
-    names = sorted(glob.glob(os.path.join(folder, "libmujoco.so*")))
-    names += sorted(glob.glob(os.path.join(folder, "libmujoco*.dylib")))
-    names += sorted(glob.glob(os.path.join(folder, "mujoco.dll")))
-    for name in names:
-        try:
-            return ctypes.CDLL(name)
-        except OSError:  # pragma: no cover - another platform's file
-            continue
-    return None  # pragma: no cover
+@njit(cache=True, nogil=True)
+def _physics(
+    step: int, benches: np.ndarray, models: np.ndarray, datas: np.ndarray, nstep: int
+) -> None:
+    # mj_step's address is an argument, not a global: a global would be frozen into the code
+    # cached on disk, and the library loads elsewhere in another process.
+    for j in range(benches.shape[0]):
+        i = benches[j]
+        native_step.physics(step, models[i], datas[i], nstep)
 
 
-_LIBRARY = _mujoco_library()
-if _LIBRARY is not None:
-    _mj_step = _LIBRARY.mj_step
-    _mj_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-    _mj_step.restype = None
+def _physics_here(benches: np.ndarray, models: np.ndarray, datas: np.ndarray, nstep: int) -> None:
+    _physics(native_step.MJ_STEP, benches, models, datas, nstep)
 
-    @njit(nogil=True)  # not cached: it calls the library through its address in this process
-    def _physics(benches: np.ndarray, models: np.ndarray, datas: np.ndarray, nstep: int) -> None:
-        for j in range(benches.shape[0]):
-            i = benches[j]
-            m, d = _pointer(models[i]), _pointer(datas[i])
-            for _ in range(nstep):
-                _mj_step(m, d)
 
-    physics: object = _physics
-    """``physics(benches, models, datas, nstep)``: ``mj_step`` ``nstep`` times for each bench i
-    of ``benches`` (``models[i]``, ``datas[i]``: the addresses of its ``mjModel`` and
-    ``mjData``), all without the GIL; as ``mujoco.mj_step(m, d, nstep=nstep)`` does, bench by
-    bench. None where the library cannot be found."""
-else:  # pragma: no cover
-    physics = None
+physics: object = _physics_here if native_step.MJ_STEP else None
+"""``physics(benches, models, datas, nstep)``: ``mj_step`` ``nstep`` times for each bench i
+of ``benches`` (``models[i]``, ``datas[i]``: the addresses of its ``mjModel`` and
+``mjData``), all without the GIL; as ``mujoco.mj_step(m, d, nstep=nstep)`` does, bench by
+bench. None where the library cannot be found."""
