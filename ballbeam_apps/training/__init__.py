@@ -7,6 +7,7 @@
   the checkout's ``train/hyperparams``), ``--set`` overrides, the algorithm's arguments;
 - :mod:`.wrappers`: the frame stack (plain or residual on a classical controller), the reward;
 - :mod:`.envs`: the mixed training reference, ``env_kwargs``, the workers' env factories;
+- :mod:`.free_env`: ``--vec-env free``, an env that costs nothing, to time the learner alone;
 - :mod:`.evaluation`: the fixed evaluation cases, one episode's scores (through
   :func:`ballbeam_env.rollout.run_episode`), the selection score;
 - :mod:`.cards`: policy cards, saving a model with its card, exporting a policy;
