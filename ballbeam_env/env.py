@@ -454,7 +454,12 @@ class BallBeamEnv(StepResults, Observations, MujocoEnv, utils.EzPickle):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         check_installed()  # user code may have replaced MuJoCo's control callback: put it back
-        value = self._begin_frame(self.checked_action(action))
+        value = self.checked_action(action)
+        compiled = self._compiled
+        if compiled is not None and compiled.whole:  # the whole frame in one compiled call
+            obs, t, self._x_ref, out = compiled.step(value, self._last_action)
+            return self._compiled_result(obs, t, self._x_ref, value, out)
+        value = self._begin_frame(value)
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
         return self._end_frame(value)
 

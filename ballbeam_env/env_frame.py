@@ -6,9 +6,12 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import mujoco
 import numpy as np
 
 from ballbeam_env import frame_kernel as fk
+from ballbeam_env import frame_table as ft
+from ballbeam_env.native_step import MJ_STEP
 from ballbeam_env.physics import _BELOW_SEAT_TOLERANCE
 from ballbeam_env.rewards import tolerance
 from ballbeam_env.servo import ServoModel
@@ -57,6 +60,16 @@ class CompiledFrame:
         self._obs_shape = env.observation_space.shape
         self._weights_of: object = None
         self._weights = np.zeros(7)
+        # step(): the bench's address row (frame_table), its physics and the kernel's values.
+        self._ptr = np.zeros(len(ft.PTR_FIELDS), np.int64)
+        self._dims = np.zeros(len(ft.DIM_FIELDS), np.int64)
+        ft.fill_data(self._ptr, self._dims, self._servo, self._body_mass, self._warnings)
+        self._table_pair: tuple = (None, None)
+        self._physics = (MJ_STEP, physics.model._address, data._address, env.frame_skip)  # noqa: SLF001
+        self._out = np.zeros(fk.N_OUT)
+        self._opt = physics.model.opt
+        self.whole = self._sharp and MJ_STEP != 0
+        """:meth:`step` applies: the Sharp pair, and MuJoCo's library found."""
 
     @staticmethod
     def applies(env: Any) -> bool:
@@ -145,6 +158,72 @@ class CompiledFrame:
             pair._draws(sensor, k)  # noqa: SLF001
             pair._fill(windows.reshape(-1), now, pair._runs)  # noqa: SLF001
         return windows
+
+    def step(self, value: float, last_action: float) -> tuple[np.ndarray, float, float, list]:
+        """The whole frame (where :attr:`whole`): :meth:`begin`, the physics and :meth:`end` in
+        one compiled call (``frame_kernel.step_frame``); ``(obs, t, x_ref, values)`` with ``t``
+        the time at the frame's end, ``x_ref`` the reference then and ``values``
+        ``frame_kernel.end_frame``'s (as floats).
+
+        The reference is evaluated before the physics, at the frame's end time: the data's time
+        plus ``frame_skip`` timesteps, added one by one as ``mj_step`` adds them. A frame whose
+        physics warns may have reset the data (its time too): its time is read back and, where
+        it differs, the reference evaluated again and the frame's end redone.
+        """
+        env, data = self._env, self._data
+        pair = env.sensors
+        now = data.time
+        t, dt = now, self._opt.timestep
+        for _ in range(env.frame_skip):
+            t += dt
+        x_ref = env.reference(t)
+        if self._mode == fk.OBS_ADC:  # the windows are the observation: a fresh array
+            windows = obs = np.empty(env._windows.shape, np.uint8)  # noqa: SLF001
+        else:
+            windows, obs = env._windows, np.empty(self._obs_shape, np.float32)  # noqa: SLF001
+        if pair._held is not self._table_pair[0] or pair._hist_t is not self._table_pair[1]:  # noqa: SLF001
+            ft.fill_pair(self._ptr, self._dims, pair)  # a reset (or a grown history)
+            self._table_pair = (pair._held, pair._hist_t)  # noqa: SLF001
+        out = self._out
+        fk.step_frame(
+            self._ptr,
+            self._dims,
+            self._geo,
+            self.servo_command(),
+            self.reward_vector(),
+            windows,
+            obs,
+            out,
+            self._physics,
+            self._mode,
+            now,
+            value * env.command_limit,
+            env.rolling_resistance,
+            pair._n_hist,  # noqa: SLF001
+            pair._last_t,  # noqa: SLF001
+            x_ref,
+            value,
+            last_action,
+        )
+        values = out.tolist()
+        n_hist = int(values[fk.OUT_N_HIST])
+        if values[fk.OUT_STEPPED]:  # the common case
+            pair._n_hist, pair._last_t = n_hist, now  # noqa: SLF001
+            ended = values[fk.OUT_END :]
+        else:  # the windows need the pair's own code; then the physics and the end
+            if n_hist < 0:
+                pair._adc_windows_into(now, values[fk.OUT_X], windows)  # noqa: SLF001
+            else:
+                pair._n_hist, pair._last_t = n_hist, now  # noqa: SLF001
+                pair._draws(int(values[fk.OUT_SENSOR]), int(values[fk.OUT_K]))  # noqa: SLF001
+                pair._fill(windows.reshape(-1), now, pair._runs)  # noqa: SLF001
+            mujoco.mj_step(env.model, data, nstep=env.frame_skip)
+            obs, ended = self.end(windows, x_ref, value, last_action)
+        if ended[-1] and data.time != t:  # warned, and the data was reset
+            t = float(data.time)
+            x_ref = env.reference(t)
+            obs, ended = self.end(windows, x_ref, value, last_action)
+        return obs, t, x_ref, ended
 
     def end(
         self, raw: np.ndarray | float, x_ref: float, value: float, last_action: float

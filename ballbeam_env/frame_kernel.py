@@ -23,10 +23,12 @@ import math
 import numpy as np
 from numba import njit
 
+from ballbeam_env import frame_table as ft
+from ballbeam_env import native_step
 from ballbeam_env import sensor_kernel as sk
 from ballbeam_env import servo_kernel as k
 
-__all__ = ["GEO_FIELDS", "after_frame", "before_frame", "geometry"]
+__all__ = ["GEO_FIELDS", "OUT_FIELDS", "after_frame", "before_frame", "geometry", "step_frame"]
 
 GEO_FIELDS = (
     "beam_qpos",
@@ -333,3 +335,83 @@ def end_frame(
         ended,
         warned,
     )
+
+
+# --- the whole frame in one call (BallBeamEnv.step) ---------------------------------------------
+OUT_FIELDS = ("x", "n_hist", "sensor", "k", "stepped")
+""":func:`step_frame`'s values in ``out``: :func:`begin_frame`'s, whether the frame was simulated
+(1.0) or stopped before its physics (0.0), then :func:`end_frame`'s 13 from :data:`OUT_END`."""
+OUT_X, OUT_N_HIST, OUT_SENSOR, OUT_K, OUT_STEPPED = range(len(OUT_FIELDS))
+OUT_END = len(OUT_FIELDS)
+N_OUT = OUT_END + 13
+
+
+@njit(cache=True, nogil=True)
+def step_frame(
+    p: np.ndarray,
+    d: np.ndarray,
+    g: np.ndarray,
+    command: np.ndarray,
+    w: np.ndarray,
+    windows: np.ndarray,
+    obs: np.ndarray,
+    out: np.ndarray,
+    physics: tuple[int, int, int, int],
+    mode: int,
+    now: float,
+    theta_cmd: float,
+    rolling_resistance: float,
+    n_hist: int,
+    last_t: float,
+    x_ref: float,
+    value: float,
+    last_action: float,
+) -> None:
+    """:func:`begin_frame`, the frame's physics and :func:`end_frame` in one call, for the bench
+    of the address row ``p`` and size row ``d`` (:mod:`ballbeam_env.frame_table`); ``x_ref``
+    is the reference at the frame's end, ``physics = (mj_step, model, data, nstep)``
+    (``native_step.physics``'s arguments).
+
+    Writes :data:`OUT_FIELDS` into ``out``: :func:`begin_frame`'s values and, when the windows
+    were complete, ``stepped`` 1.0, the frame simulated and :func:`end_frame`'s values from
+    ``out[OUT_END]``. When they were not (``stepped`` 0.0: the caller's Python finishes them),
+    nothing is simulated.
+    """
+    servo = ft.servo_views(p, d, g)
+    x, n, sensor, kk = begin_frame(
+        servo,
+        now,
+        theta_cmd,
+        command,
+        ft.mass_view(p, d),
+        rolling_resistance,
+        windows,
+        ft.pair_views(p, d),
+        n_hist,
+        last_t,
+    )
+    out[OUT_X], out[OUT_N_HIST], out[OUT_SENSOR], out[OUT_K] = x, n, sensor, kk
+    if n < 0 or sensor >= 0:
+        out[OUT_STEPPED] = 0.0
+        return
+    native_step.physics(physics[0], physics[1], physics[2], physics[3])
+    r = end_frame(
+        servo[0],
+        servo[1],
+        ft.warnings_view(p, d),
+        g,
+        windows,
+        ft.lut_view(p),
+        math.nan,
+        w,
+        obs,
+        mode,
+        x_ref,
+        value,
+        last_action,
+    )
+    e = OUT_END
+    out[e], out[e + 1], out[e + 2], out[e + 3], out[e + 4] = r[0], r[1], r[2], r[3], r[4]
+    out[e + 5], out[e + 6], out[e + 7], out[e + 8], out[e + 9] = r[5], r[6], r[7], r[8], r[9]
+    out[e + 10], out[e + 11], out[e + 12] = r[10], r[11], r[12]
+    out[OUT_STEPPED] = 1.0

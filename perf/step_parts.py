@@ -2,8 +2,10 @@
 
 Run: ``python perf/step_parts.py [--frames N] [--rounds R]``. It prints
 
-* one ``BallBeam-v0`` step (``obs_mode="sensor"``, the full bench) timed piece by piece: the
-  workload's command (``ballbeam perf``'s :class:`~ballbeam_apps.perf_vector.BallHolder`), the
+* one ``BallBeam-v0`` step (``obs_mode="sensor"``, the full bench) timed piece by piece (the
+  split path, ``_begin_frame``, ``mj_step``, ``_end_frame``, which ``env.step`` runs as one
+  compiled call where it can; that whole call is timed beside it): the workload's command
+  (``ballbeam perf``'s :class:`~ballbeam_apps.perf_vector.BallHolder`), the
   action check and the frame before the physics, the physics with the servo's callbacks, the
   frame after it (reference, compiled reading and reward, the info dict), and raw ``mj_step``
   of the same substeps with the callbacks suspended beside it;
@@ -55,6 +57,25 @@ def step_pieces(frames: int) -> dict[str, float]:
     return {name: ns / frames / 1e3 for name, ns in parts.items()}
 
 
+def whole_steps(frames: int) -> float:
+    """µs per ``env.step`` as it runs (the whole frame in one compiled call), the same
+    workload, each call timed on its own."""
+    env = BallBeamEnv(reference="sine")
+    holder = BallHolder(1, env.dt)
+    info = env.reset(seed=0)[1]
+    holder.reset(np.array([info["x_fused"]]))
+    clock, total = time.perf_counter_ns, 0
+    for _ in range(frames):
+        a = holder.one(info["x_fused"], info["x_ref"])
+        t0 = clock()
+        _, _, terminated, truncated, info = env.step(a)
+        total += clock() - t0
+        if terminated or truncated:
+            info = env.reset()[1]
+    env.close()
+    return total / frames / 1e3
+
+
 def physics_threads(n: int, frames: int) -> tuple[float, float]:
     """µs per bench-step of ``batch_kernel.physics`` over ``n`` benches: (1 thread, 2 threads)."""
     vec = BallBeamVectorEnv(n, workers=1, reference="sine")
@@ -93,12 +114,14 @@ def main() -> None:
     for _ in range(args.rounds):
         pieces = step_pieces(args.frames)
         pieces["raw mj_step (callbacks suspended)"] = raw_run() / args.frames * 1e6
+        pieces["whole"] = whole_steps(args.frames)
         for name, us in pieces.items():
             best[name] = min(best.get(name, us), us)
         o, t = physics_threads(64, max(args.frames // 20, 10))
         one, two = min(one, o), min(two, t)
     raw_close()
     raw = best.pop("raw mj_step (callbacks suspended)")
+    whole = best.pop("whole")
     print(f"BallBeam-v0 step, µs (best of {args.rounds} rounds of {args.frames} steps):")
     for name, us in best.items():
         print(f"  {name:<20} {us:7.1f}")
@@ -106,8 +129,12 @@ def main() -> None:
     ratio = best["physics"] / raw
     print(f"  {'raw mj_step':<20} {raw:7.1f}   (the physics with callbacks: {ratio:.2f} × raw)")
     print(
-        f"  the env's own step: {best['physics'] + around:.1f} µs = "
+        f"  the pieces' step: {best['physics'] + around:.1f} µs = "
         f"{(best['physics'] + around) / raw:.2f} × raw ({around:.1f} µs around the physics)"
+    )
+    print(
+        f"  env.step as it runs (the whole frame in one compiled call), timed per call: "
+        f"{whole:.1f} µs = {whole / raw:.2f} × raw"
     )
     print(
         f"batch_kernel.physics, 64 benches: 1 thread {one:.1f}, 2 threads {two:.1f} µs per "

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -48,6 +50,36 @@ def test_compiled_frame_equals_python(
     python._compiled = None  # the Python path
     actions = np.random.default_rng(3).uniform(-1.3, 1.3, (250, 1)).astype(np.float32)
     _same(_run(compiled, actions), _run(python, actions))
+    compiled.close()
+    python.close()
+
+
+@pytest.mark.parametrize("obs_mode", ["sensor", "adc"])
+def test_a_step_whose_physics_resets_the_data_is_the_pythons(
+    obs_mode: str, tmp_path: object, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A diverging state makes MuJoCo warn and reset the data mid-frame (its time too): the
+    whole compiled frame, which evaluates the reference before the physics at the frame's
+    expected end, must notice and give the Python path's step (the reference at the data's
+    own time)."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs its warning to ./MUJOCO_LOG.TXT
+    kwargs = {"obs_mode": obs_mode, "reference": "sine"}
+    compiled, python = BallBeamEnv(**kwargs), BallBeamEnv(**kwargs)
+    python._compiled = None
+    assert compiled._compiled.whole
+    steps = []
+    for env in (compiled, python):
+        env.reset(seed=3)
+        for _ in range(30):  # away from t = 0, where the reset data's time would restart
+            env.step(np.array([0.2], np.float32))
+        env.data.qvel[:] = 1e30
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            steps.append(env.step(np.array([0.2], np.float32)))
+    _same(steps[0], steps[1])
+    info = steps[0][4]
+    assert steps[0][3] and info["truncation"] == "physics_warning"
+    assert info["t"] == compiled.data.time < 0.6  # the data's own time, not the frame's end
     compiled.close()
     python.close()
 

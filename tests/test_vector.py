@@ -225,3 +225,39 @@ def test_bit_identical_over_long_episodes_with_faults_and_outside_resets() -> No
     vec.close()
     for env in singles:
         env.close()
+
+
+def test_a_bench_whose_physics_resets_its_data_is_the_single_envs(
+    tmp_path: object, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """One bench's state diverges: MuJoCo warns and resets its data mid-frame. The batched frame
+    evaluates the references before the physics; that bench's step must still be the single
+    env's (the reference at the data's own time), and the others' untouched."""
+    import warnings
+
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs its warning to ./MUJOCO_LOG.TXT
+    vec = BallBeamVectorEnv(3, workers=1, reference="sine")
+    singles = [gym.make("BallBeam-v0", reference="sine") for _ in range(3)]
+    vec.reset(seed=5)
+    for i, env in enumerate(singles):
+        env.reset(seed=5 + i)
+    a = np.full((3, 1), 0.2, np.float32)
+    for _ in range(30):
+        vec.step(a)
+        for i, env in enumerate(singles):
+            env.step(a[i])
+    vec.envs[1].data.qvel[:] = 1e30
+    singles[1].unwrapped.data.qvel[:] = 1e30
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        obs, rewards, terminated, truncated, info = vec.step(a)
+        for i, env in enumerate(singles):
+            o, r, term, trunc, inf = env.step(a[i])
+            np.testing.assert_array_equal(obs[i], o)
+            assert (rewards[i], terminated[i], truncated[i]) == (r, term, trunc)
+            _assert_same_info(info, inf, i)
+    assert truncated.tolist() == [False, True, False]
+    assert info["truncation"][1] == "physics_warning"
+    vec.close()
+    for env in singles:
+        env.close()

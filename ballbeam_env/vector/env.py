@@ -6,9 +6,10 @@
 is per bench, and its own data, which carries its servo's state), stepped with the single env's
 own compiled frame, so a vector step is bit-identical to N single envs given the same seeds and
 actions. Worker threads (``workers``, default: all cores) each step a share of the benches: on
-the UFPA bench with the Sharp pair in three compiled calls without the GIL for the whole share
-(:class:`~ballbeam_env.vector.batch.FrameBatch`: before the physics, the physics, after it),
-otherwise bench by bench (MuJoCo releases the GIL inside ``mj_step``).
+the UFPA bench with the Sharp pair in one compiled call without the GIL for the whole share
+(:class:`~ballbeam_env.vector.batch.FrameBatch`: each bench's work before the physics, the
+physics, the work after it), otherwise bench by bench (MuJoCo releases the GIL inside
+``mj_step``).
 """
 
 from __future__ import annotations
@@ -250,9 +251,7 @@ class BallBeamVectorEnv(VectorEnv):
             if not stepping:
                 return
             benches = np.array(stepping, dtype=np.int64)
-            batch.begin(benches, actions)
-            batch.physics(benches)
-            for i, result in zip(stepping, batch.end(benches, actions), strict=True):
+            for i, result in zip(stepping, batch.step(benches, actions), strict=True):
                 finish(i, result)
 
         batch = self._batch
