@@ -68,6 +68,7 @@ class CompiledFrame:
         self._physics = (MJ_STEP, physics.model._address, data._address, env.frame_skip)  # noqa: SLF001
         self._out = np.zeros(fk.N_OUT)
         self._opt = physics.model.opt
+        self._timestep = float(self._opt.timestep)  # read again when a frame ends elsewhere
         self.whole = self._sharp and MJ_STEP != 0
         """:meth:`step` applies: the Sharp pair, and MuJoCo's library found."""
 
@@ -166,14 +167,15 @@ class CompiledFrame:
         ``frame_kernel.end_frame``'s (as floats).
 
         The reference is evaluated before the physics, at the frame's end time: the data's time
-        plus ``frame_skip`` timesteps, added one by one as ``mj_step`` adds them. A frame whose
-        physics warns may have reset the data (its time too): its time is read back and, where
-        it differs, the reference evaluated again and the frame's end redone.
+        plus ``frame_skip`` timesteps, added one by one as ``mj_step`` adds them. The data's
+        time is read back after it: where it differs (a warning reset the data, or the model's
+        timestep was changed), the reference is evaluated again at the data's own time and the
+        frame's end redone.
         """
         env, data = self._env, self._data
         pair = env.sensors
         now = data.time
-        t, dt = now, self._opt.timestep
+        t, dt = now, self._timestep
         for _ in range(env.frame_skip):
             t += dt
         x_ref = env.reference(t)
@@ -219,7 +221,8 @@ class CompiledFrame:
                 pair._fill(windows.reshape(-1), now, pair._runs)  # noqa: SLF001
             mujoco.mj_step(env.model, data, nstep=env.frame_skip)
             obs, ended = self.end(windows, x_ref, value, last_action)
-        if ended[-1] and data.time != t:  # warned, and the data was reset
+        if data.time != t:  # a warning reset the data, or the timestep changed
+            self._timestep = float(self._opt.timestep)
             t = float(data.time)
             x_ref = env.reference(t)
             obs, ended = self.end(windows, x_ref, value, last_action)

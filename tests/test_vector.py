@@ -261,3 +261,28 @@ def test_a_bench_whose_physics_resets_its_data_is_the_single_envs(
     vec.close()
     for env in singles:
         env.close()
+
+
+def test_a_bench_whose_timestep_changes_is_the_single_envs() -> None:
+    """The batched frame predicts each frame's end time from the timestep it knows; a bench
+    whose model gets a new timestep mid-episode must still step as the single env does."""
+    vec = BallBeamVectorEnv(2, workers=1, reference="sine")
+    singles = [gym.make("BallBeam-v0", reference="sine") for _ in range(2)]
+    vec.reset(seed=6)
+    for i, env in enumerate(singles):
+        env.reset(seed=6 + i)
+    a = np.full((2, 1), 0.3, np.float32)
+    for step in range(10):
+        if step == 4:
+            vec.envs[0].model.opt.timestep = 0.0015
+            singles[0].unwrapped.model.opt.timestep = 0.0015
+        obs, rewards, terminated, truncated, info = vec.step(a)
+        for i, env in enumerate(singles):
+            o, r, term, trunc, inf = env.step(a[i])
+            np.testing.assert_array_equal(obs[i], o)
+            assert (rewards[i], terminated[i], truncated[i]) == (r, term, trunc)
+            _assert_same_info(info, inf, i)
+    assert info["t"][0] < info["t"][1]  # bench 0's frames are shorter now
+    vec.close()
+    for env in singles:
+        env.close()

@@ -35,6 +35,8 @@ class FrameBatch:
         self.models = [env.model for env in envs]
         self.datas = [env.data for env in envs]
         self.options = [model.opt for model in self.models]
+        # Each bench's timestep, read again for a bench whose frame ended at another time.
+        self.timestep = np.array([option.timestep for option in self.options])
         self.model_addresses = np.array([m._address for m in self.models], np.int64)  # noqa: SLF001
         self.data_addresses = np.array([d._address for d in self.datas], np.int64)  # noqa: SLF001
         self.frame_skip = envs[0].frame_skip
@@ -106,7 +108,7 @@ class FrameBatch:
         # The reference at the frame's end, before the physics: each bench's time plus its
         # frame_skip timesteps, added one by one as mj_step adds them (CompiledFrame.step).
         end = self.now[benches]
-        timesteps = np.array([self.options[i].timestep for i in idx])
+        timesteps = self.timestep[benches]
         for _ in range(self.frame_skip):
             end += timesteps
         times = end.tolist()
@@ -150,7 +152,7 @@ class FrameBatch:
             n_hist = int(row[fk.OUT_N_HIST])
             if row[fk.OUT_STEPPED]:
                 pair._n_hist, pair._last_t = n_hist, t  # noqa: SLF001
-                if row[-1] and datas[i].time != times[j]:  # warned, and the data was reset
+                if datas[i].time != times[j]:  # a warning reset the data, or a new timestep
                     redo.append(j)
                 continue
             # Not the common case: the windows need the pair's own code; then the physics.
@@ -164,7 +166,8 @@ class FrameBatch:
             redo.append(j)
         for j in redo:
             i = idx[j]
-            if datas[i].time != times[j]:  # a reset data (a warning): its own time
+            if datas[i].time != times[j]:  # the data's own time, the reference then
+                self.timestep[i] = self.options[i].timestep
                 times[j] = float(datas[i].time)
                 refs[j] = envs[i].reference(times[j])
                 self.x_ref[i] = refs[j]
