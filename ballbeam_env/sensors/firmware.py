@@ -208,11 +208,14 @@ def build_range_lut(
         step_zone = (inv_level[1:] - inv_level[:-1]) / np.diff(volts, axis=1).astype(_F32)
     codes = np.arange(_N_CODES)
     lut = np.full((volts.shape[0], _N_CODES), np.nan, dtype=_F32)
+    zones = levels.size - 1
     for i, row in enumerate(volts):
-        for j in range(levels.size - 1):  # line 209, every zone, later matches overwrite
-            match = (codes >= row[j]) & (codes < row[j + 1])
-            offset = (codes[match] - row[j]).astype(_F32)  # int → float, exact
-            lut[i, match] = one / (offset * step_zone[i, j] + inv_level[j])  # line 211
+        # Line 209, every zone: match[j, code]; later matches overwrite, so the last one holds.
+        match = (codes >= row[:-1, None]) & (codes < row[1:, None])
+        found = match.any(axis=0)
+        j = (zones - 1 - np.argmax(match[::-1], axis=0))[found]
+        offset = (codes[found] - row[j]).astype(_F32)  # int → float, exact
+        lut[i, found] = one / (offset * step_zone[i, j] + inv_level[j])  # line 211
         lut[i, codes < row[0]] = MAX_RANGE_MM  # lines 206–207
         lut[i, codes >= row[-1]] = MIN_RANGE_MM  # lines 203–204, tested first: wins
     return lut
