@@ -20,6 +20,10 @@ if not os.environ.get("MUJOCO_GL") and not (
 
 from gymnasium.envs.registration import register  # noqa: E402
 
+from ballbeam_env import kernel_cache  # noqa: E402
+
+kernel_cache.refresh()  # before any kernel loads its cache: a stale one is removed
+
 from ballbeam_env.randomization import Randomization  # noqa: E402
 
 __all__ = ["Randomization", "__version__"]

@@ -65,7 +65,7 @@ class CompiledFrame:
         self._dims = np.zeros(len(ft.DIM_FIELDS), np.int64)
         ft.fill_data(self._ptr, self._dims, self._servo, self._body_mass, self._warnings)
         self._table_pair: tuple = (None, None)
-        self._physics = (MJ_STEP, physics.model._address, data._address, env.frame_skip)  # noqa: SLF001
+        self._addresses = (physics.model._address, data._address)  # noqa: SLF001
         self._out = np.zeros(fk.N_OUT)
         self._opt = physics.model.opt
         self._timestep = float(self._opt.timestep)  # read again when a frame ends elsewhere
@@ -170,7 +170,12 @@ class CompiledFrame:
         plus ``frame_skip`` timesteps, added one by one as ``mj_step`` adds them. The data's
         time is read back after it: where it differs (a warning reset the data, or the model's
         timestep was changed), the reference is evaluated again at the data's own time and the
-        frame's end redone.
+        frame's end redone. A reference that raises does so before the frame is simulated (the
+        Python path raises after it).
+
+        MuJoCo is called outside its bindings' error handling (``native_step``): a MuJoCo
+        *error* in the frame's physics (not a warning: an invalid model option, say) ends the
+        process instead of raising ``mujoco.FatalError``.
         """
         env, data = self._env, self._data
         pair = env.sensors
@@ -196,7 +201,7 @@ class CompiledFrame:
             windows,
             obs,
             out,
-            self._physics,
+            (MJ_STEP, *self._addresses, env.frame_skip),
             self._mode,
             now,
             value * env.command_limit,

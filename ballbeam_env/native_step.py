@@ -7,7 +7,10 @@ code gets ``mj_step``'s address, the ``mjModel``'s and the ``mjData``'s as integ
 through them (:func:`physics`), all three arguments: nothing of this process is baked into
 the compiled code, so it is cached on disk like the rest (pass :data:`MJ_STEP` at each call;
 a compiled function that read it as a global would freeze this process's address into its
-cache). It does what ``mujoco.mj_step(m, d, nstep=n)`` does.
+cache). It steps as ``mujoco.mj_step(m, d, nstep=n)`` does, bit for bit, with one
+difference: it runs outside the bindings' error handling, so a MuJoCo *error* (not a warning:
+an invalid model option, say; none is known to happen with the bench's models) ends the
+process instead of raising ``mujoco.FatalError``.
 """
 
 from __future__ import annotations

@@ -86,8 +86,8 @@ def test_a_step_whose_physics_resets_the_data_is_the_pythons(
 
 def test_a_changed_timestep_is_followed_as_the_python_path_follows_it() -> None:
     """The whole compiled frame predicts the frame's end time from the timestep it knows; when
-    the model's timestep is changed mid-episode, its steps must still be the Python path's
-    (the reference and ``info["t"]`` at the data's own time)."""
+    the model's timestep (or the env's frame_skip) is changed mid-episode, its steps must still
+    be the Python path's (the reference and ``info["t"]`` at the data's own time)."""
     kwargs = {"reference": "sine"}
     compiled, python = BallBeamEnv(**kwargs), BallBeamEnv(**kwargs)
     python._compiled = None
@@ -97,10 +97,12 @@ def test_a_changed_timestep_is_followed_as_the_python_path_follows_it() -> None:
         steps = [env.step(np.array([0.3], np.float32)) for _ in range(5)]
         env.model.opt.timestep = 0.0015
         steps += [env.step(np.array([0.3], np.float32)) for _ in range(5)]
+        env.frame_skip = 4  # and fewer substeps
+        steps += [env.step(np.array([0.3], np.float32)) for _ in range(3)]
         runs.append(steps)
     _same(runs[0], runs[1])
-    # The reset simulates one frame: 6 frames of 20 ms, then 5 of 15 ms.
-    assert runs[0][-1][4]["t"] == pytest.approx(6 * 0.02 + 5 * 0.015)
+    # The reset simulates one frame: 6 frames of 20 ms, 5 of 15 ms, then 3 of 6 ms.
+    assert runs[0][-1][4]["t"] == pytest.approx(6 * 0.02 + 5 * 0.015 + 3 * 0.006)
     compiled.close()
     python.close()
 

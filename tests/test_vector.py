@@ -283,6 +283,12 @@ def test_a_bench_whose_timestep_changes_is_the_single_envs() -> None:
             assert (rewards[i], terminated[i], truncated[i]) == (r, term, trunc)
             _assert_same_info(info, inf, i)
     assert info["t"][0] < info["t"][1]  # bench 0's frames are shorter now
+    # Each bench keeps its step's reference, as the single env does (render draws it).
+    assert [env._x_ref for env in vec.envs] == info["x_ref"].tolist()
+    assert [env.unwrapped._x_ref for env in singles] == info["x_ref"].tolist()
+    vec.envs[1].frame_skip = 5
+    with pytest.raises(ValueError, match="frame_skip"):
+        vec.step(a)
     vec.close()
     for env in singles:
         env.close()

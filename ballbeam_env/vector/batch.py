@@ -97,6 +97,11 @@ class FrameBatch:
                 ft.fill_pair(self.ptr[i], self.dims[i], pair)
                 self._pair_of[i] = (pair._held, pair._hist_t)  # noqa: SLF001
             env = envs[i]
+            if env.frame_skip != self.frame_skip:
+                raise ValueError(
+                    f"bench {i}: frame_skip={env.frame_skip}, but the vector env steps its "
+                    f"benches with the frame_skip={self.frame_skip} they were made with"
+                )
             if env.servo.params is not self._command_of[i]:  # randomisation: new parameters
                 self.command[i] = frames[i].servo_command()
                 self._command_of[i] = env.servo.params
@@ -193,6 +198,13 @@ class FrameBatch:
             self.obs[benches] = self.windows[benches]
         obs, end_ = self.obs, fk.OUT_END
         return [
-            envs[i]._compiled_result(obs[i], t, r, values[i], row[end_:])  # noqa: SLF001
+            self._result(i, obs[i], t, r, values[i], row[end_:])
             for i, t, r, row in zip(idx, times, refs, rows, strict=True)
         ]
+
+    def _result(
+        self, i: int, obs: np.ndarray, t: float, x_ref: float, value: float, values: list
+    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        env = self.envs[i]
+        env._x_ref = x_ref  # noqa: SLF001 - as the single env's step sets it
+        return env._compiled_result(obs, t, x_ref, value, values)  # noqa: SLF001
