@@ -16,7 +16,7 @@ from ballbeam_env.physics import _BELOW_SEAT_TOLERANCE
 from ballbeam_env.rewards import tolerance
 from ballbeam_env.servo import ServoModel
 
-__all__ = ["TERMINATIONS", "CompiledFrame"]
+__all__ = ["TERMINATIONS", "CompiledFrame", "begun", "complete_windows"]
 
 TERMINATIONS = {
     fk.ENDED_LEFT_BEAM: "ball_left_beam",
@@ -64,7 +64,6 @@ class CompiledFrame:
         self._ptr = np.zeros(len(ft.PTR_FIELDS), np.int64)
         self._dims = np.zeros(len(ft.DIM_FIELDS), np.int64)
         ft.fill_data(self._ptr, self._dims, self._servo, self._body_mass, self._warnings)
-        self._table_pair: tuple = (None, None)
         self._addresses = (physics.model._address, data._address)  # noqa: SLF001
         self._out = np.zeros(fk.N_OUT)
         self._opt = physics.model.opt
@@ -129,16 +128,8 @@ class CompiledFrame:
         env = self._env
         if not self._sharp:
             return env._sample_at(self.before(value))  # noqa: SLF001
-        pair = env.sensors
-        # The windows are read within this step: one buffer serves every step, except where
-        # they are the observation itself (obs_mode="adc"), which must be a fresh array.
-        if self._mode == fk.OBS_ADC:
-            windows = np.empty(env._windows.shape, np.uint8)  # noqa: SLF001
-        else:
-            windows = env._windows  # noqa: SLF001
-        if pair._held is not self._pair_of[0] or pair._hist_t is not self._pair_of[1]:  # noqa: SLF001
-            self._pair = _pair_arrays(pair)  # a reset (or a grown history): new arrays
-            self._pair_of = (pair._held, pair._hist_t)  # noqa: SLF001
+        pair = self._current_pair()
+        windows = self._window_buffer()
         now = self._data.time
         x, n_hist, sensor, k = fk.begin_frame(
             self._servo,
@@ -152,13 +143,25 @@ class CompiledFrame:
             pair._n_hist,  # noqa: SLF001
             pair._last_t,  # noqa: SLF001
         )
-        if n_hist < 0:  # not _adc_windows_into's common case: its own path
-            return pair._adc_windows_into(now, x, windows)  # noqa: SLF001
-        pair._n_hist, pair._last_t = n_hist, now  # noqa: SLF001
-        if sensor >= 0:  # a sensor's next block of random draws, then the rest of the windows
-            pair._draws(sensor, k)  # noqa: SLF001
-            pair._fill(windows.reshape(-1), now, pair._runs)  # noqa: SLF001
+        complete_windows(pair, now, x, n_hist, sensor, k, windows)
         return windows
+
+    def _current_pair(self) -> Any:
+        """The env's Sharp pair, its arrays of this episode known to :meth:`begin` (a tuple) and
+        :meth:`step` (the address row): a reset or a grown history gives new ones."""
+        pair = self._env.sensors
+        if pair._held is not self._pair_of[0] or pair._hist_t is not self._pair_of[1]:  # noqa: SLF001
+            self._pair = _pair_arrays(pair)
+            ft.fill_pair(self._ptr, self._dims, pair)
+            self._pair_of = (pair._held, pair._hist_t)  # noqa: SLF001
+        return pair
+
+    def _window_buffer(self) -> np.ndarray:
+        """Where the frame's windows go: they are read within the step, so one buffer serves
+        every step, except where they are the observation itself (``obs_mode="adc"``), which
+        must be a fresh array."""
+        buffer = self._env._windows  # noqa: SLF001
+        return np.empty(buffer.shape, np.uint8) if self._mode == fk.OBS_ADC else buffer
 
     def step(self, value: float, last_action: float) -> tuple[np.ndarray, float, float, list]:
         """The whole frame (where :attr:`whole`): :meth:`begin`, the physics and :meth:`end` in
@@ -178,19 +181,14 @@ class CompiledFrame:
         process instead of raising ``mujoco.FatalError``.
         """
         env, data = self._env, self._data
-        pair = env.sensors
         now = data.time
         t, dt = now, self._timestep
         for _ in range(env.frame_skip):
             t += dt
         x_ref = env.reference(t)
-        if self._mode == fk.OBS_ADC:  # the windows are the observation: a fresh array
-            windows = obs = np.empty(env._windows.shape, np.uint8)  # noqa: SLF001
-        else:
-            windows, obs = env._windows, np.empty(self._obs_shape, np.float32)  # noqa: SLF001
-        if pair._held is not self._table_pair[0] or pair._hist_t is not self._table_pair[1]:  # noqa: SLF001
-            ft.fill_pair(self._ptr, self._dims, pair)  # a reset (or a grown history)
-            self._table_pair = (pair._held, pair._hist_t)  # noqa: SLF001
+        pair = self._current_pair()
+        windows = self._window_buffer()
+        obs = windows if self._mode == fk.OBS_ADC else np.empty(self._obs_shape, np.float32)
         out = self._out
         fk.step_frame(
             self._ptr,
@@ -213,17 +211,11 @@ class CompiledFrame:
             last_action,
         )
         values = out.tolist()
-        n_hist = int(values[fk.OUT_N_HIST])
-        if values[fk.OUT_STEPPED]:  # the common case
-            pair._n_hist, pair._last_t = n_hist, now  # noqa: SLF001
+        if values[fk.OUT_STEPPED]:  # the common case: the history's new length recorded
+            pair._n_hist, pair._last_t = int(values[fk.OUT_N_HIST]), now  # noqa: SLF001
             ended = values[fk.OUT_END :]
         else:  # the windows need the pair's own code; then the physics and the end
-            if n_hist < 0:
-                pair._adc_windows_into(now, values[fk.OUT_X], windows)  # noqa: SLF001
-            else:
-                pair._n_hist, pair._last_t = n_hist, now  # noqa: SLF001
-                pair._draws(int(values[fk.OUT_SENSOR]), int(values[fk.OUT_K]))  # noqa: SLF001
-                pair._fill(windows.reshape(-1), now, pair._runs)  # noqa: SLF001
+            complete_windows(pair, now, *begun(values), windows)
             mujoco.mj_step(env.model, data, nstep=env.frame_skip)
             obs, ended = self.end(windows, x_ref, value, last_action)
         if data.time != t:  # a warning reset the data, or the timestep changed
@@ -259,6 +251,33 @@ class CompiledFrame:
             value,
             last_action,
         )
+
+
+def begun(values: list[float]) -> tuple[float, int, int, int]:
+    """``frame_kernel.begin_frame``'s (x, n_hist, sensor, k) from ``step_frame``'s ``out`` (as
+    floats)."""
+    return (
+        values[fk.OUT_X],
+        int(values[fk.OUT_N_HIST]),
+        int(values[fk.OUT_SENSOR]),
+        int(values[fk.OUT_K]),
+    )
+
+
+def complete_windows(
+    pair: Any, now: float, x: float, n_hist: int, sensor: int, k: int, windows: np.ndarray
+) -> None:
+    """After ``frame_kernel.begin_frame`` (its ``x, n_hist, sensor, k`` at time ``now``): the
+    pair's history length and clock recorded, and what the kernel left to the pair's own code
+    done: the position recorded and the windows filled (``n_hist`` −1), or a sensor's next
+    block of random draws and the rest of the windows (``sensor`` ≥ 0)."""
+    if n_hist < 0:  # not _adc_windows_into's common case: its own path
+        pair._adc_windows_into(now, x, windows)  # noqa: SLF001
+        return
+    pair._n_hist, pair._last_t = n_hist, now  # noqa: SLF001
+    if sensor >= 0:
+        pair._draws(sensor, k)  # noqa: SLF001
+        pair._fill(windows.reshape(-1), now, pair._runs)  # noqa: SLF001
 
 
 def _pair_arrays(pair: Any) -> tuple:

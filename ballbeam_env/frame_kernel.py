@@ -28,7 +28,15 @@ from ballbeam_env import native_step
 from ballbeam_env import sensor_kernel as sk
 from ballbeam_env import servo_kernel as k
 
-__all__ = ["GEO_FIELDS", "OUT_FIELDS", "after_frame", "before_frame", "geometry", "step_frame"]
+__all__ = [
+    "GEO_FIELDS",
+    "OUT_FIELDS",
+    "after_frame",
+    "before_frame",
+    "end_into",
+    "geometry",
+    "step_frame",
+]
 
 GEO_FIELDS = (
     "beam_qpos",
@@ -395,6 +403,28 @@ def step_frame(
         out[OUT_STEPPED] = 0.0
         return
     native_step.physics(physics[0], physics[1], physics[2], physics[3])
+    end_into(p, d, g, windows, w, obs, mode, x_ref, value, last_action, out)
+    out[OUT_STEPPED] = 1.0
+
+
+@njit(cache=True, nogil=True)
+def end_into(
+    p: np.ndarray,
+    d: np.ndarray,
+    g: np.ndarray,
+    windows: np.ndarray,
+    w: np.ndarray,
+    obs: np.ndarray,
+    mode: int,
+    x_ref: float,
+    value: float,
+    last_action: float,
+    out: np.ndarray,
+) -> None:
+    """:func:`end_frame` (after the frame's physics, the Sharp pair's ``windows``) for the bench
+    of the address row ``p`` and size row ``d``, its 13 values into ``out`` from
+    :data:`OUT_END`."""
+    servo = ft.servo_views(p, d, g)
     r = end_frame(
         servo[0],
         servo[1],
@@ -414,4 +444,3 @@ def step_frame(
     out[e], out[e + 1], out[e + 2], out[e + 3], out[e + 4] = r[0], r[1], r[2], r[3], r[4]
     out[e + 5], out[e + 6], out[e + 7], out[e + 8], out[e + 9] = r[5], r[6], r[7], r[8], r[9]
     out[e + 10], out[e + 11], out[e + 12] = r[10], r[11], r[12]
-    out[OUT_STEPPED] = 1.0

@@ -227,6 +227,35 @@ def test_bit_identical_over_long_episodes_with_faults_and_outside_resets() -> No
         env.close()
 
 
+def _side_by_side(n: int, seed: int) -> tuple[BallBeamVectorEnv, list[gym.Env]]:
+    """A vector env of ``n`` benches on the sine reference and ``n`` single envs, reset alike."""
+    vec = BallBeamVectorEnv(n, workers=1, reference="sine")
+    singles = [gym.make("BallBeam-v0", reference="sine") for _ in range(n)]
+    vec.reset(seed=seed)
+    for i, env in enumerate(singles):
+        env.reset(seed=seed + i)
+    return vec, singles
+
+
+def _step_both(
+    vec: BallBeamVectorEnv, singles: list[gym.Env], a: np.ndarray
+) -> tuple[np.ndarray, dict]:
+    """One step of both, the same for every bench; (truncated, the batched info)."""
+    obs, rewards, terminated, truncated, info = vec.step(a)
+    for i, env in enumerate(singles):
+        o, r, term, trunc, inf = env.step(a[i])
+        np.testing.assert_array_equal(obs[i], o)
+        assert (rewards[i], terminated[i], truncated[i]) == (r, term, trunc)
+        _assert_same_info(info, inf, i)
+    return truncated, info
+
+
+def _close(vec: BallBeamVectorEnv, singles: list[gym.Env]) -> None:
+    vec.close()
+    for env in singles:
+        env.close()
+
+
 def test_a_bench_whose_physics_resets_its_data_is_the_single_envs(
     tmp_path: object, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -236,52 +265,30 @@ def test_a_bench_whose_physics_resets_its_data_is_the_single_envs(
     import warnings
 
     monkeypatch.chdir(tmp_path)  # MuJoCo logs its warning to ./MUJOCO_LOG.TXT
-    vec = BallBeamVectorEnv(3, workers=1, reference="sine")
-    singles = [gym.make("BallBeam-v0", reference="sine") for _ in range(3)]
-    vec.reset(seed=5)
-    for i, env in enumerate(singles):
-        env.reset(seed=5 + i)
+    vec, singles = _side_by_side(3, seed=5)
     a = np.full((3, 1), 0.2, np.float32)
     for _ in range(30):
-        vec.step(a)
-        for i, env in enumerate(singles):
-            env.step(a[i])
+        _step_both(vec, singles, a)
     vec.envs[1].data.qvel[:] = 1e30
     singles[1].unwrapped.data.qvel[:] = 1e30
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        obs, rewards, terminated, truncated, info = vec.step(a)
-        for i, env in enumerate(singles):
-            o, r, term, trunc, inf = env.step(a[i])
-            np.testing.assert_array_equal(obs[i], o)
-            assert (rewards[i], terminated[i], truncated[i]) == (r, term, trunc)
-            _assert_same_info(info, inf, i)
+        truncated, info = _step_both(vec, singles, a)
     assert truncated.tolist() == [False, True, False]
     assert info["truncation"][1] == "physics_warning"
-    vec.close()
-    for env in singles:
-        env.close()
+    _close(vec, singles)
 
 
 def test_a_bench_whose_timestep_changes_is_the_single_envs() -> None:
     """The batched frame predicts each frame's end time from the timestep it knows; a bench
     whose model gets a new timestep mid-episode must still step as the single env does."""
-    vec = BallBeamVectorEnv(2, workers=1, reference="sine")
-    singles = [gym.make("BallBeam-v0", reference="sine") for _ in range(2)]
-    vec.reset(seed=6)
-    for i, env in enumerate(singles):
-        env.reset(seed=6 + i)
+    vec, singles = _side_by_side(2, seed=6)
     a = np.full((2, 1), 0.3, np.float32)
     for step in range(10):
         if step == 4:
             vec.envs[0].model.opt.timestep = 0.0015
             singles[0].unwrapped.model.opt.timestep = 0.0015
-        obs, rewards, terminated, truncated, info = vec.step(a)
-        for i, env in enumerate(singles):
-            o, r, term, trunc, inf = env.step(a[i])
-            np.testing.assert_array_equal(obs[i], o)
-            assert (rewards[i], terminated[i], truncated[i]) == (r, term, trunc)
-            _assert_same_info(info, inf, i)
+        _, info = _step_both(vec, singles, a)
     assert info["t"][0] < info["t"][1]  # bench 0's frames are shorter now
     # Each bench keeps its step's reference, as the single env does (render draws it).
     assert [env._x_ref for env in vec.envs] == info["x_ref"].tolist()
@@ -289,6 +296,4 @@ def test_a_bench_whose_timestep_changes_is_the_single_envs() -> None:
     vec.envs[1].frame_skip = 5
     with pytest.raises(ValueError, match="frame_skip"):
         vec.step(a)
-    vec.close()
-    for env in singles:
-        env.close()
+    _close(vec, singles)

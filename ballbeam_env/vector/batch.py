@@ -18,6 +18,7 @@ import numpy as np
 
 from ballbeam_env import frame_kernel as fk
 from ballbeam_env import frame_table as ft
+from ballbeam_env.env_frame import begun, complete_windows
 from ballbeam_env.native_step import MJ_STEP
 from ballbeam_env.vector import batch_kernel as bk
 
@@ -153,20 +154,13 @@ class FrameBatch:
         rows = self.out[benches].tolist()
         redo = []  # benches whose frame stopped before its physics, or whose data was reset
         for j, (i, t, row) in enumerate(zip(idx, now, rows, strict=True)):
-            pair = pairs[i]
-            n_hist = int(row[fk.OUT_N_HIST])
-            if row[fk.OUT_STEPPED]:
-                pair._n_hist, pair._last_t = n_hist, t  # noqa: SLF001
+            if row[fk.OUT_STEPPED]:  # the common case: the history's new length recorded
+                pairs[i]._n_hist, pairs[i]._last_t = int(row[fk.OUT_N_HIST]), t  # noqa: SLF001
                 if datas[i].time != times[j]:  # a warning reset the data, or a new timestep
                     redo.append(j)
                 continue
-            # Not the common case: the windows need the pair's own code; then the physics.
-            if n_hist < 0:
-                pair._adc_windows_into(t, row[fk.OUT_X], self.windows[i])  # noqa: SLF001
-            else:
-                pair._n_hist, pair._last_t = n_hist, t  # noqa: SLF001
-                pair._draws(int(row[fk.OUT_SENSOR]), int(row[fk.OUT_K]))  # noqa: SLF001
-                pair._fill(self.windows[i].reshape(-1), t, pair._runs)  # noqa: SLF001
+            # The windows need the pair's own code; then the physics (the end: below).
+            complete_windows(pairs[i], t, *begun(row), self.windows[i])
             mujoco.mj_step(self.models[i], datas[i], nstep=self.frame_skip)
             redo.append(j)
         for j in redo:

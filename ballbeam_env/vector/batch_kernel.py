@@ -12,13 +12,10 @@ kernels run in parallel, their physics too.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
 from ballbeam_env import frame_kernel as fk
-from ballbeam_env import frame_table as ft
 from ballbeam_env import native_step
 
 __all__ = ["end_frames", "physics", "step_frames"]
@@ -92,32 +89,24 @@ def end_frames(
     last_action: np.ndarray,
     out: np.ndarray,
 ) -> None:
-    """``frame_kernel.end_frame`` for each bench i of ``benches`` (after its physics): the
+    """``frame_kernel.end_into`` for each bench i of ``benches`` (after its physics): the
     observation into ``obs[i]`` (``mode``; none for ``adc``), its values into ``out[i]`` from
     ``frame_kernel.OUT_END``."""
     for j in range(benches.shape[0]):
         i = benches[j]
-        p, d = ptr[i], dims[i]
-        servo = ft.servo_views(p, d, geo[i])
-        r = fk.end_frame(
-            servo[0],
-            servo[1],
-            ft.warnings_view(p, d),
+        fk.end_into(
+            ptr[i],
+            dims[i],
             geo[i],
             windows[i],
-            ft.lut_view(p),
-            math.nan,
             weights[i],
             obs[i],
             mode,
             x_ref[i],
             value[i],
             last_action[i],
+            out[i],
         )
-        row, e = out[i], fk.OUT_END
-        row[e], row[e + 1], row[e + 2], row[e + 3], row[e + 4] = r[0], r[1], r[2], r[3], r[4]
-        row[e + 5], row[e + 6], row[e + 7], row[e + 8], row[e + 9] = r[5], r[6], r[7], r[8], r[9]
-        row[e + 10], row[e + 11], row[e + 12] = r[10], r[11], r[12]
 
 
 @njit(cache=True, nogil=True)
